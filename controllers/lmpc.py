@@ -112,6 +112,10 @@ class LMPC:
             lin = ca.Function("lin", [w, p], [g, jac, ca.gradient(f, w), hess])
             self._lin = lin
             self._jac_sparsity = jac.sparsity()
+            # inputs (w, p, lbg, ubg, lbw, ubw) and outputs (w⁺, predicted states, column-major)
+            sizes = (self.nw, self.np, self.ng, self.ng, self.nw, self.nw)
+            self._args = tuple(np.zeros(m) for m in sizes)
+            self._w_out, self._x_out = np.zeros(self.nw), np.zeros(NX * (n + 1))
             self._build_step()
         else:
             opts = {"print_time": False, **{f"ipopt.{a}": b for a, b in s.ipopt_options.items()}}
@@ -142,6 +146,14 @@ class LMPC:
             [w_new, self.predict(w_new, pm)],
             {"error_on_fail": False},
         )
+        # Evaluate through a buffer bound to preallocated arrays: a plain call converts six
+        # numpy inputs and two outputs (~0.1 ms per step, as much as the QP itself); the
+        # buffer's return code is nonzero exactly when the QP failed (error_on_fail=False).
+        self._buf, self._eval = self._step.buffer()
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))
+        self._buf.set_res(0, memoryview(self._w_out))
+        self._buf.set_res(1, memoryview(self._x_out))
         self.rebuilds = getattr(self, "rebuilds", -1) + 1
         self._fresh = True  # qpOASES prints its banner at the first call
 
@@ -160,7 +172,9 @@ class LMPC:
     def _qp_options(self) -> dict:
         s = self.settings
         if s.qp_solver == "qpoases":
-            return {"printLevel": "none", "error_on_fail": False}
+            # the Gauss-Newton Hessian is positive definite (regularised), so qpOASES's
+            # zero-curvature tests never fire: skipping them saves ~10 % of the QP, same iterates
+            return {"printLevel": "none", "enableNZCTests": False, "error_on_fail": False}
         if s.qp_solver == "osqp":
             return {
                 "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True},
@@ -187,26 +201,30 @@ class LMPC:
         self, w0: np.ndarray, p: np.ndarray, bounds: tuple[np.ndarray, ...], iterations: int
     ) -> tuple[np.ndarray, np.ndarray, bool]:
         """Returns (w, predicted states (N+1, 5), success). Never raises on solver failure."""
-        lbg, ubg, lbw, ubw = bounds
         try:
             if self.settings.backend == "rti":
+                a_w, a_p, *a_b = self._args
+                a_p[:] = p
+                for dst, src in zip(a_b, bounds, strict=True):
+                    dst[:] = src
                 w = w0
                 for _ in range(iterations):
+                    a_w[:] = w
                     if self._fresh:
                         with _quiet():
-                            w_dm, x_dm = self._step(w, p, lbg, ubg, lbw, ubw)
+                            self._eval()
                         self._fresh = False
                     else:
-                        w_dm, x_dm = self._step(w, p, lbg, ubg, lbw, ubw)
-                    stats = self._step.stats()
-                    if not stats["success"]:
-                        self.last_failure = str(stats.get("return_status", "unknown"))
+                        self._eval()
+                    if self._buf.ret() != 0:
+                        self.last_failure = f"QP failed (return code {self._buf.ret()})"
                         if self.settings.qp_solver == "qpoases":
                             self._build_step()
                         return w0, np.empty((0, NX)), False
-                    w = np.asarray(w_dm).ravel()
-                x = np.asarray(x_dm)
+                    w = self._w_out.copy()
+                x = self._x_out.reshape(NX, self.n + 1).T.copy()
             else:
+                lbg, ubg, lbw, ubw = bounds
                 out = self._nlp(x0=w0, p=p, lbg=lbg, ubg=ubg, lbx=lbw, ubx=ubw)
                 if not self._nlp.stats()["success"]:
                     return w0, np.empty((0, NX)), False

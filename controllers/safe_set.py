@@ -49,7 +49,11 @@ class SafeSet:
         self.length = 0.0  # edge length the stored trajectories were driven on [m]
         self.trajectories: list[StoredTrajectory] = []
         self._active: list[_Active] = []
-        self._last_index: list[int] = []
+        # the active trajectories stacked (one NN distance pass per step instead of one each)
+        self._offsets = np.zeros(1, dtype=int)
+        self._nn = np.zeros((0, 4))
+        self._states = np.zeros((0, 5))
+        self._value = np.zeros(0)
 
     def add(self, traj: StoredTrajectory) -> None:
         """SS^{r+1} = SS^r ∪ closed-loop trajectory r; keep the latest and the fastest."""
@@ -78,7 +82,10 @@ class SafeSet:
         while len(chosen) < n_traj:
             chosen.append(chosen[len(chosen) % max(1, len(chosen))])
         self._active = [self._label(t, pad, soc_ref, alpha_hat, dt) for t in chosen[:n_traj]]
-        self._last_index = [0] * len(self._active)
+        self._offsets = np.cumsum([0] + [a.states.shape[0] for a in self._active])
+        self._states = np.vstack([a.states for a in self._active])
+        self._nn = np.ascontiguousarray(self._states[:, :4])
+        self._value = np.concatenate([a.value for a in self._active])
 
     @staticmethod
     def _label(t: StoredTrajectory, pad: int, soc_ref: float, alpha: float, dt: float) -> _Active:
@@ -102,12 +109,13 @@ class SafeSet:
         """K = n_traj × points nearest consecutive points around the query (the terminal state
         predicted at the previous step): for each trajectory the nearest point, one before it
         and points-2 after it. Returns (S (K, 5), V (K,), [(trajectory, index)] per column)."""
-        rows, vals, ids = [], [], []
-        for j, a in enumerate(self._active):
-            d = ((a.states[:, :4] - query[:4]) ** 2 * weights).sum(axis=1)
-            i = int(np.argmin(d))
-            lo = min(max(i - 1, 0), a.states.shape[0] - points)
-            rows.append(a.states[lo : lo + points])
-            vals.append(a.value[lo : lo + points])
+        d = ((self._nn - query[:4]) ** 2 * weights).sum(axis=1)
+        off = self._offsets
+        rows = np.empty(len(self._active) * points, dtype=np.intp)
+        ids: list[tuple[int, int]] = []
+        for j in range(len(self._active)):
+            i = int(d[off[j] : off[j + 1]].argmin())
+            lo = min(max(i - 1, 0), int(off[j + 1] - off[j]) - points)
+            rows[j * points : (j + 1) * points] = np.arange(off[j] + lo, off[j] + lo + points)
             ids += [(j, lo + q) for q in range(points)]
-        return np.vstack(rows), np.concatenate(vals), ids
+        return self._states[rows], self._value[rows], ids

@@ -36,3 +36,42 @@ def test_soc_ref_lost_to_alpha_above_estimate_still_arrives(
     # the smallest deficit the plant allows: the straight line at the true α
     assert x[4] == pytest.approx(soc0 - alpha * length, abs=0.05)
     assert x[4] < soc_ref
+
+
+def _edge_problem(dm: DecisionMaker0) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+    """(w0, p, bounds) of the first LMPC step of a 30 m edge."""
+    x = np.array([0.0, 0.0, 0.3, 0.0, 90.0])
+    dm.begin_edge("e", x, (30.0, 0.0), 20.0, None, 6.0, 0.3)
+    pts, val, _ = dm._ss.local(dm._query, dm.settings.ss_points, np.ones(4))
+    p = dm.lmpc.params(dm._frame.to_edge(x), 0.3, pts, val, dm._frame.length)
+    return dm._w.copy(), p, dm._bounds
+
+
+def test_buffer_evaluation_equals_a_plain_function_call() -> None:
+    dm = DecisionMaker0()
+    w0, p, bounds = _edge_problem(dm)
+    lm = dm.lmpc
+    lm.reset()
+    w, x, ok = lm.solve(w0, p, bounds, 3)
+    assert ok
+    lm.reset()  # the same fresh qpOASES state for the reference
+    wr = w0
+    for _ in range(3):
+        wr_dm, xr_dm = lm._step(wr, p, *bounds)
+        wr = np.asarray(wr_dm).ravel()
+    assert np.array_equal(w, wr)
+    assert np.array_equal(x, np.asarray(xr_dm))
+
+
+def test_failed_qp_is_reported_and_the_solver_rebuilt() -> None:
+    dm = DecisionMaker0()
+    w0, p, bounds = _edge_problem(dm)
+    lm = dm.lmpc
+    lbg, ubg, lbw, ubw = (b.copy() for b in bounds)
+    lbg[-1] = ubg[-1] = 5.0  # Σλ = 5 with λ <= 0.01: infeasible
+    ubw[2 * lm.n : 2 * lm.n + lm.k] = 0.01
+    before = lm.rebuilds
+    w, x, ok = lm.solve(w0, p, (lbg, ubg, lbw, ubw), 1)
+    assert not ok and np.array_equal(w, w0) and x.shape == (0, 5)
+    assert lm.rebuilds == before + 1
+    assert lm.solve(w0, p, bounds, 1)[2]  # the rebuilt solver works again
