@@ -26,6 +26,8 @@ from controllers.dynamics import NU, NX, SOC, THETA, Constraints, V, euler_step
 from controllers.settings import Level0Settings
 
 _SOC_OFF = -1e6  # soc_ref value that switches the SOC constraint off
+# IPOPT's defaults of the constraint violations it accepts at termination (SOC-% here)
+_IPOPT_VIOL_TOL = {"constr_viol_tol": 1e-4, "acceptable_constr_viol_tol": 1e-2}
 
 
 def analytic_min_time(distance: float, v_max: float, a_max: float) -> float:
@@ -145,9 +147,13 @@ class BatchOCP:
         x_init = np.concatenate([[t_g], xs_g.ravel(), us_g.ravel()])
         solver = self._solver(m)
         t0 = time.perf_counter()
-        soc_violated = solver_failed = False
+        # SOC_ref provably out of reach: the solve with SOC_T >= SOC_ref can only fail (after
+        # many iterations, ~5x a normal solve), so go straight to the solve without the row;
+        # the same answer as failing first, since both start from x_init
+        soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
+        solver_failed = False
         sol = None
-        for soc_param in (soc_ref, _SOC_OFF):
+        for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
             out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             if solver.stats()["success"]:
@@ -175,6 +181,19 @@ class BatchOCP:
             "solve_ms": solve_ms,
             "intervals": m,
         }
+
+    def soc_out_of_reach(
+        self, x0: np.ndarray, length: float, alpha_hat: float, soc_ref: float
+    ) -> bool:
+        """SOC_T >= SOC_ref infeasible by more than IPOPT could ever accept.
+
+        With v >= 0 the Euler steps cover a path h Σ v_t at least as long as the straight line
+        to the node, and the SOC falls by α̂ h Σ v_t, so SOC_T <= SOC_0 − α̂ · distance. The
+        margin is 5× the largest constraint violation IPOPT accepts at termination."""
+        opts = self.settings.ipopt_options
+        margin = 5.0 * max(float(opts.get(k, v)) for k, v in _IPOPT_VIOL_TOL.items())
+        dist = math.hypot(length - x0[0], x0[1])
+        return bool(x0[SOC] - alpha_hat * dist < soc_ref - margin)
 
     def resample(
         self, t_star: float, xs: np.ndarray, cons: Constraints, alpha: float

@@ -186,7 +186,12 @@ class DecisionMaker0:
         self._last = (k, w, xp, plan)
         # warm start of the next step: the shifted solution, the terminal state as NN query
         u = w[: 2 * n].reshape(n, NU)
-        self._w = np.concatenate([np.vstack([u[1:], u[-1:] * 0.0]).ravel(), lam, self.lmpc.w_slack])
+        nxt = np.empty_like(w)
+        nxt[: 2 * n - NU] = w[NU : 2 * n]
+        nxt[2 * n - NU : 2 * n] = u[-1] * 0.0
+        nxt[2 * n : 2 * n + kk] = lam
+        nxt[2 * n + kk :] = self.lmpc.w_slack
+        self._w = nxt
         self._query = xp[-1]
         return u[0].copy(), plan
 

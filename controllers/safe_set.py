@@ -50,7 +50,7 @@ class SafeSet:
         self.trajectories: list[StoredTrajectory] = []
         self._active: list[_Active] = []
         # the active trajectories stacked (one NN distance pass per step instead of one each)
-        self._offsets = np.zeros(1, dtype=int)
+        self._bounds: list[tuple[int, int]] = []  # [start, end) of each in the stack
         self._nn = np.zeros((0, 4))
         self._states = np.zeros((0, 5))
         self._value = np.zeros(0)
@@ -82,7 +82,8 @@ class SafeSet:
         while len(chosen) < n_traj:
             chosen.append(chosen[len(chosen) % max(1, len(chosen))])
         self._active = [self._label(t, pad, soc_ref, alpha_hat, dt) for t in chosen[:n_traj]]
-        self._offsets = np.cumsum([0] + [a.states.shape[0] for a in self._active])
+        ends = np.cumsum([a.states.shape[0] for a in self._active]).tolist()
+        self._bounds = list(zip([0, *ends[:-1]], ends, strict=True))
         self._states = np.vstack([a.states for a in self._active])
         self._nn = np.ascontiguousarray(self._states[:, :4])
         self._value = np.concatenate([a.value for a in self._active])
@@ -110,12 +111,9 @@ class SafeSet:
         predicted at the previous step): for each trajectory the nearest point, one before it
         and points-2 after it. Returns (S (K, 5), V (K,), [(trajectory, index)] per column)."""
         d = ((self._nn - query[:4]) ** 2 * weights).sum(axis=1)
-        off = self._offsets
-        rows = np.empty(len(self._active) * points, dtype=np.intp)
-        ids: list[tuple[int, int]] = []
-        for j in range(len(self._active)):
-            i = int(d[off[j] : off[j + 1]].argmin())
-            lo = min(max(i - 1, 0), int(off[j + 1] - off[j]) - points)
-            rows[j * points : (j + 1) * points] = np.arange(off[j] + lo, off[j] + lo + points)
-            ids += [(j, lo + q) for q in range(points)]
+        off = self._bounds
+        los = [min(max(int(d[a:b].argmin()) - 1, 0), b - a - points) for a, b in off]
+        starts = np.array([a + lo for (a, _), lo in zip(off, los, strict=True)])
+        rows = (starts[:, None] + np.arange(points)).ravel()
+        ids = [(j, lo + q) for j, lo in enumerate(los) for q in range(points)]
         return self._states[rows], self._value[rows], ids

@@ -28,3 +28,28 @@ def test_unreachable_soc_ref_is_flagged_and_still_planned() -> None:
     r = BatchOCP().solve(np.array([0, 0, 0, 0, 60.0]), 50.0, 8.0, 0.5, 40.0)
     assert r["soc_violated"] and not r["solver_failed"]
     assert r["states"][-1, 4] == pytest.approx(35.0, abs=0.1)
+
+
+@pytest.mark.parametrize(("soc0", "alpha", "soc_ref"), [(60.0, 0.5, 40.0), (80.0, 0.3, 79.0)])
+def test_soc_out_of_reach_skips_the_failing_solve_with_the_same_plan(
+    soc0: float, alpha: float, soc_ref: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    x0 = np.array([0.1, -0.05, 0.4, 0.0, soc0])
+    b = BatchOCP()
+    assert b.soc_out_of_reach(x0, 50.0, alpha, soc_ref)
+    fast = b.solve(x0, 50.0, 8.0, alpha, soc_ref)
+    monkeypatch.setattr(BatchOCP, "soc_out_of_reach", lambda *_: False)
+    slow = b.solve(x0, 50.0, 8.0, alpha, soc_ref)  # fails with the row first, then without
+    assert fast["soc_violated"] and slow["soc_violated"] and not fast["solver_failed"]
+    for k in ("states", "inputs"):
+        assert np.array_equal(fast[k], slow[k])
+    assert fast["time_continuous"] == slow["time_continuous"]
+
+
+def test_soc_within_reach_is_not_prejudged() -> None:
+    x0 = np.array([0.0, 0.0, 0.0, 0.0, 60.0])
+    b = BatchOCP()
+    # 0.5 × 50 m = 25: SOC_ref 35 is just reachable, 35.04 is within the margin of tolerance
+    assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.0)
+    assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.04)
+    assert b.soc_out_of_reach(x0, 50.0, 0.5, 35.1)
