@@ -146,14 +146,18 @@ class LMPC:
             [w_new, self.predict(w_new, pm)],
             {"error_on_fail": False},
         )
-        # Evaluate through a buffer bound to preallocated arrays: a plain call converts six
-        # numpy inputs and two outputs (~0.1 ms per step, as much as the QP itself); the
-        # buffer's return code is nonzero exactly when the QP failed (error_on_fail=False).
-        self._buf, self._eval = self._step.buffer()
-        for i, a in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(a))
-        self._buf.set_res(0, memoryview(self._w_out))
-        self._buf.set_res(1, memoryview(self._x_out))
+        # qpOASES: evaluate through a buffer bound to preallocated arrays. A plain call converts
+        # six numpy inputs and two outputs (~0.1 ms per step, as much as the QP itself), and
+        # the buffer's return code is CasADi's unified status of the QP, nonzero exactly when
+        # stats()["success"] is False. Other QP solvers' interfaces return 0 whatever their
+        # status (OSQP: measured), so they keep the plain call and its stats.
+        self._buf = None
+        if self.settings.qp_solver == "qpoases":
+            self._buf, self._eval = self._step.buffer()
+            for i, a in enumerate(self._args):
+                self._buf.set_arg(i, memoryview(a))
+            self._buf.set_res(0, memoryview(self._w_out))
+            self._buf.set_res(1, memoryview(self._x_out))
         self.rebuilds = getattr(self, "rebuilds", -1) + 1
         self._fresh = True  # qpOASES prints its banner at the first call
 
@@ -197,6 +201,21 @@ class LMPC:
     def params(x0: np.ndarray, alpha: float, ss: np.ndarray, val: np.ndarray, length: float):
         return np.concatenate([x0, [alpha], ss.ravel(order="F"), val, [length]])
 
+    def _rti_iteration(self) -> str | None:
+        """One SQP iteration from the arguments in ``_args`` into ``_w_out``/``_x_out``;
+        returns None, or the QP solver's status if it failed."""
+        if self._buf is not None:
+            self._eval()
+            ret = self._buf.ret()
+            return None if ret == 0 else f"QP failed (unified return status {ret})"
+        w_dm, x_dm = self._step(*self._args)
+        stats = self._step.stats()
+        if not stats["success"]:
+            return str(stats.get("return_status", "unknown"))
+        self._w_out[:] = np.asarray(w_dm).ravel()
+        self._x_out[:] = np.asarray(x_dm).ravel(order="F")
+        return None
+
     def solve(
         self, w0: np.ndarray, p: np.ndarray, bounds: tuple[np.ndarray, ...], iterations: int
     ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -212,12 +231,12 @@ class LMPC:
                     a_w[:] = w
                     if self._fresh:
                         with _quiet():
-                            self._eval()
+                            failure = self._rti_iteration()
                         self._fresh = False
                     else:
-                        self._eval()
-                    if self._buf.ret() != 0:
-                        self.last_failure = f"QP failed (return code {self._buf.ret()})"
+                        failure = self._rti_iteration()
+                    if failure is not None:
+                        self.last_failure = failure
                         if self.settings.qp_solver == "qpoases":
                             self._build_step()
                         return w0, np.empty((0, NX)), False

@@ -3,6 +3,7 @@ import pytest
 
 from controllers.dm0 import DecisionMaker0
 from controllers.dynamics import Constraints
+from controllers.settings import Level0Settings
 from sim.plant import Plant
 
 
@@ -63,8 +64,9 @@ def test_buffer_evaluation_equals_a_plain_function_call() -> None:
     assert np.array_equal(x, np.asarray(xr_dm))
 
 
-def test_failed_qp_is_reported_and_the_solver_rebuilt() -> None:
-    dm = DecisionMaker0()
+@pytest.mark.parametrize("qp_solver", ["qpoases", "osqp"])  # buffer, plain call
+def test_failed_qp_is_reported_and_the_solver_rebuilt(qp_solver: str) -> None:
+    dm = DecisionMaker0(Level0Settings(qp_solver=qp_solver))
     w0, p, bounds = _edge_problem(dm)
     lm = dm.lmpc
     lbg, ubg, lbw, ubw = (b.copy() for b in bounds)
@@ -73,5 +75,5 @@ def test_failed_qp_is_reported_and_the_solver_rebuilt() -> None:
     before = lm.rebuilds
     w, x, ok = lm.solve(w0, p, (lbg, ubg, lbw, ubw), 1)
     assert not ok and np.array_equal(w, w0) and x.shape == (0, 5)
-    assert lm.rebuilds == before + 1
+    assert lm.rebuilds == before + (qp_solver == "qpoases")  # qpOASES's poisoned memory
     assert lm.solve(w0, p, bounds, 1)[2]  # the rebuilt solver works again
