@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -60,30 +59,16 @@ def _bang_bang(t: np.ndarray, distance: float, v_max: float, a_max: float) -> np
     return np.stack([s, v], axis=1)
 
 
-@dataclass(frozen=True, slots=True)
-class BatchWarmStart:
-    """A converged solution of eq. (batch) with SOC_T >= SOC_ref imposed: primal and multipliers.
-
-    The next solve of the same edge starts from it: the optimum moves little between
-    traversals (start within the node tolerance, α̂ and SOC_ref nearby), so a warm IPOPT
-    needs about half the iterations of a cold start from the bang-bang guess."""
-
-    intervals: int
-    x: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-
-
 class BatchOCP:
-    """The batch problem; IPOPT instances per interval count M (cold, warm), built on first use."""
+    """The batch problem; one IPOPT instance per interval count M, built on first use."""
 
     def __init__(self, settings: Level0Settings | None = None) -> None:
         self.settings = settings or Level0Settings()
-        self._solvers: dict[tuple[int, bool], ca.Function] = {}
+        self._solvers: dict[int, ca.Function] = {}
 
-    def _solver(self, m: int, warm: bool = False) -> ca.Function:
-        if (m, warm) in self._solvers:
-            return self._solvers[(m, warm)]
+    def _solver(self, m: int) -> ca.Function:
+        if m in self._solvers:
+            return self._solvers[m]
         s = self.settings
         t_f = ca.SX.sym("T")
         x = ca.SX.sym("x", NX, m + 1)
@@ -104,12 +89,8 @@ class BatchOCP:
         }
         opts = {"print_time": False, **{f"ipopt.{k}": v for k, v in s.ipopt_options.items()}}
         opts.setdefault("ipopt.sb", "yes")
-        if warm:  # start at the given point and multipliers, barely pushed off the bounds
-            opts["ipopt.warm_start_init_point"] = "yes"
-            opts["ipopt.mu_init"] = s.batch_warm_mu
-            opts["ipopt.warm_start_bound_push"] = opts["ipopt.warm_start_mult_bound_push"] = 1e-6
-        solver = ca.nlpsol(f"batch_{m}{'_warm' if warm else ''}", "ipopt", nlp, opts)
-        self._solvers[(m, warm)] = solver
+        solver = ca.nlpsol(f"batch_{m}", "ipopt", nlp, opts)
+        self._solvers[m] = solver
         return solver
 
     def intervals_for(self, t_guess: float) -> int:
@@ -149,12 +130,8 @@ class BatchOCP:
         alpha_hat: float,
         soc_ref: float,
         time_budget: float | None = None,
-        warm: BatchWarmStart | None = None,
     ) -> dict:
-        """Solve in the edge frame; returns plain arrays on the dt grid and the status flags.
-
-        ``warm``: a previous solution of this edge to start from (used if it has the same M
-        and ``batch_warm_start`` is on); the result's ``"warm"`` is this solve's, or None."""
+        """Solve in the edge frame; returns plain arrays on the dt grid and the status flags."""
         s = self.settings
         cons = Constraints(v_max, s.a_max, s.delta_max)
         t_guess, _, _ = self._guess(x0, length, v_max, 2)
@@ -175,23 +152,12 @@ class BatchOCP:
         # the same answer as failing first, since both start from x_init
         soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
         solver_failed = False
-        sol = new_warm = None
-        bounds = {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        if s.batch_warm_start and warm is not None and warm.intervals == m and not soc_violated:
-            ws = self._solver(m, warm=True)
-            p = np.concatenate([x0, [length, alpha_hat, soc_ref]])
-            out = ws(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g, p=p, **bounds)
-            if ws.stats()["success"]:
-                sol = np.asarray(out["x"]).ravel()
-                new_warm = self._warm_of(m, sol, out)
-        passes = (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF)
-        for soc_param in passes if sol is None else ():
+        sol = None
+        for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
-            out = solver(x0=x_init, p=p, **bounds)
+            out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             if solver.stats()["success"]:
                 sol = np.asarray(out["x"]).ravel()
-                if soc_param == soc_ref:
-                    new_warm = self._warm_of(m, sol, out)
                 break
             soc_violated = True  # retry without SOC_T >= SOC_ref
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -214,13 +180,7 @@ class BatchOCP:
             "solver_failed": solver_failed,
             "solve_ms": solve_ms,
             "intervals": m,
-            "warm": new_warm,
         }
-
-    @staticmethod
-    def _warm_of(m: int, sol: np.ndarray, out: dict) -> BatchWarmStart:
-        lam_x, lam_g = (np.asarray(out[k]).ravel() for k in ("lam_x", "lam_g"))
-        return BatchWarmStart(m, sol, lam_x, lam_g)
 
     def soc_out_of_reach(
         self, x0: np.ndarray, length: float, alpha_hat: float, soc_ref: float

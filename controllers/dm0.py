@@ -17,7 +17,7 @@ from collections.abc import Hashable, Iterable
 
 import numpy as np
 
-from controllers.batch import BatchOCP, BatchWarmStart
+from controllers.batch import BatchOCP
 from controllers.dynamics import NU, NX, SOC, V
 from controllers.frame import EdgeFrame
 from controllers.lmpc import LMPC
@@ -56,7 +56,6 @@ class DecisionMaker0:
         self.settings = settings or Level0Settings()
         self.lmpc, self.batch = shared_solvers(self.settings)
         self.safe_sets: dict[Hashable, SafeSet] = {}
-        self.batch_warm: dict[Hashable, BatchWarmStart] = {}  # latest batch solution per edge
         self.fail_steps: set[int] = set()
         self._active = False
 
@@ -90,10 +89,7 @@ class DecisionMaker0:
         frame = EdgeFrame(tuple(origin) if origin is not None else (start[0], start[1]), goal)
         x0 = frame.to_edge(start)
         x0[V] = min(max(x0[V], 0.0), v_max)
-        warm = self.batch_warm.get(edge)
-        r = self.batch.solve(x0, frame.length, v_max, alpha_hat, soc_ref, time_budget, warm)
-        if r["warm"] is not None:
-            self.batch_warm[edge] = r["warm"]
+        r = self.batch.solve(x0, frame.length, v_max, alpha_hat, soc_ref, time_budget)
         batch_traj = StoredTrajectory(r["states"], r["inputs"])
         ss = self.safe_sets.setdefault(edge, SafeSet(s.ss_memory))
         if ss.trajectories and abs(ss.length - frame.length) > s.node_tolerance:

@@ -89,15 +89,6 @@ class Level0Settings(BaseModel):
         description="Interval counts M of the free-final-time batch OCP; the smallest with "
         "T_guess / M <= batch_max_interval is used (each size is built once).",
     )
-    batch_warm_start: bool = Field(
-        True,
-        description="Start IPOPT of the batch OCP from the vehicle's previous solution on the same "
-        "edge (same M; primal and multipliers, small barrier parameter) instead of the "
-        "bang-bang guess; a failed warm solve is repeated cold.",
-    )
-    batch_warm_mu: float = Field(
-        1e-4, gt=0, description="IPOPT mu_init of a warm-started batch solve."
-    )
     batch_max_interval: float = Field(
         0.2, gt=0, description="Largest interval T/M of the batch OCP before a finer M is used [s]."
     )

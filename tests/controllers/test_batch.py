@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from controllers.batch import BatchOCP, BatchWarmStart, analytic_min_time
-from controllers.settings import Level0Settings
+from controllers.batch import BatchOCP, analytic_min_time
 
 
 @pytest.mark.parametrize(("length", "v_max"), [(50.0, 8.0), (80.0, 4.0)])
@@ -54,39 +53,3 @@ def test_soc_within_reach_is_not_prejudged() -> None:
     assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.0)
     assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.04)
     assert b.soc_out_of_reach(x0, 50.0, 0.5, 35.1)
-
-
-def _edge(b: BatchOCP, x0: np.ndarray, warm=None) -> dict:
-    return b.solve(x0, 50.0, 8.0, 0.3, 20.0, None, warm)
-
-
-def test_warm_start_from_the_previous_traversal_gives_the_same_plan_faster() -> None:
-    b = BatchOCP()
-    first = _edge(b, np.array([0.0, 0.0, 0.0, 0.0, 100.0]))
-    assert first["warm"] is not None and first["warm"].intervals == first["intervals"]
-    x0 = np.array([0.05, -0.1, 0.2, 0.0, 90.0])  # the next departure: a little elsewhere
-    cold = _edge(BatchOCP(), x0)
-    cold_iters = b._solver(cold["intervals"]).stats()["iter_count"]
-    warm = _edge(b, x0, first["warm"])
-    assert b._solver(warm["intervals"], warm=True).stats()["iter_count"] < cold_iters
-    assert warm["states"].shape == cold["states"].shape  # the same number of steps
-    assert warm["time_continuous"] == pytest.approx(cold["time_continuous"], abs=1e-5)
-    np.testing.assert_allclose(warm["states"], cold["states"], atol=0.05)
-    assert warm["warm"] is not None and not warm["solver_failed"]
-
-
-def test_warm_start_is_ignored_when_off_or_for_another_size_or_when_it_fails() -> None:
-    x0 = np.array([0.05, -0.1, 0.2, 0.0, 90.0])
-    cold = _edge(BatchOCP(), x0)
-    w = _edge(BatchOCP(), np.array([0.0, 0.0, 0.0, 0.0, 100.0]))["warm"]
-    other = BatchWarmStart(w.intervals * 2, w.x, w.lam_x, w.lam_g)
-    broken = BatchWarmStart(w.intervals, np.full_like(w.x, np.nan), w.lam_x, w.lam_g)
-    for b, warm in [
-        (BatchOCP(Level0Settings(batch_warm_start=False)), w),
-        (BatchOCP(), other),
-        (BatchOCP(), broken),  # IPOPT fails on it: the cold solve follows
-    ]:
-        r = _edge(b, x0, warm)
-        for k in ("states", "inputs"):
-            assert np.array_equal(r[k], cold[k])
-        assert r["time_continuous"] == cold["time_continuous"]
