@@ -31,6 +31,8 @@ class ProblemData:
     i.e. the upper bounds T̂, Ê of the edge R_ij (eq. (pe)); the diagonal is ignored.
     Vehicles start at ``depot`` and must be back there within ``time_limit``
     seconds of the start of the day, with SOC ≥ ``reserve_soc`` at every node.
+    ``charging`` names how a vehicle charges when its arrival SOC differs from the plan
+    (:mod:`planners.charging`); the routers' plans are the same under both rules.
     """
 
     kinds: tuple[NodeKind, ...]
@@ -41,6 +43,7 @@ class ProblemData:
     reserve_soc: float = 0.0
     charge_rate: float = 3.0
     time_limit: float = float("inf")
+    charging: str = "plan_soc"  # planners.charging.ChargingRule
     customers: tuple[int, ...] = field(init=False)
     chargers: tuple[int, ...] = field(init=False)
     depot: int = field(init=False)
@@ -84,6 +87,8 @@ class ProblemData:
             raise ValueError(f"charge_rate: must be > 0, got {self.charge_rate}")
         if np.isnan(self.time_limit) or self.time_limit <= 0:
             raise ValueError(f"time_limit: must be > 0, got {self.time_limit}")
+        if self.charging not in ("plan_soc", "plan_time"):
+            raise ValueError(f"charging: must be 'plan_soc' or 'plan_time', got {self.charging!r}")
         object.__setattr__(self, "depot", depots[0])
         object.__setattr__(
             self, "customers", tuple(i for i, k in enumerate(kinds) if k is NodeKind.CUSTOMER)
@@ -112,6 +117,7 @@ class ProblemData:
             reserve_soc=self.reserve_soc,
             charge_rate=self.charge_rate,
             time_limit=self.time_limit,
+            charging=self.charging,
         )
 
     @classmethod

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.bounds import pe_bounds_from_stats
+from planners.charging import charge_at
 from planners.problem import ProblemData
 from planners.settings import Level1Settings
 from planners.signals import (
@@ -151,15 +152,16 @@ class SituationalAwareness1:
         """π̂1,i: states so far + forecast of the remaining stops under the current model.
 
         The forecast starts from x̂1,i and applies the current upper bounds T̂, Ê and the
-        planned charge times; it is feasible if SOC stays ≥ reserve and the vehicle is
-        back by the time limit.
+        problem's charging rule (:func:`planners.charging.charge_at`); it is feasible if SOC
+        stays ≥ reserve and the vehicle is back by the time limit.
         """
         plan = self._plans[vehicle]
         k = self._progress[vehicle]
         cur = self.state(vehicle)
         m = self.model()
-        soc = cur.soc + plan.stops[k].charge_time * problem.charge_rate
-        clock = cur.time + plan.stops[k].charge_time
+        rate, cap, rule = problem.charge_rate, problem.battery_capacity, problem.charging
+        wait, soc = charge_at(plan.stops[k], cur.soc, rate, cap, rule)  # type: ignore[arg-type]
+        clock = cur.time + wait
         ok = cur.soc >= problem.reserve_soc - 1e-9
         fc = []
         for a, b in zip(plan.stops[k:-1], plan.stops[k + 1 :], strict=True):
@@ -167,8 +169,8 @@ class SituationalAwareness1:
             clock += float(m.time_hi[a.node, b.node])
             fc.append(VehicleState(vehicle, b.node, soc, clock))
             ok &= soc >= problem.reserve_soc - 1e-9
-            soc = min(soc + b.charge_time * problem.charge_rate, problem.battery_capacity)
-            clock += b.charge_time
+            wait, soc = charge_at(b, soc, rate, cap, rule)  # type: ignore[arg-type]
+            clock += wait
         ok &= clock <= problem.time_limit + 1e-9
         return PlanStatus(vehicle, tuple(self._states[vehicle]), tuple(fc), k + 1, bool(ok))
 

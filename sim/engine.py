@@ -50,6 +50,7 @@ def planning_problem(world: World) -> ProblemData:
         reserve_soc=cfg.reserve,
         charge_rate=cfg.charge_rate,
         time_limit=cfg.time_limit,
+        charging=cfg.charging,
     )
 
 

@@ -2,7 +2,8 @@
 
 Level 0 runs at a fixed rate: one ``env.timeout(dt)`` per control step while driving. At every
 node arrival the process hands ô1 to Level 1 (SA1 update, divergence test, re-plan when the
-mode asks). Charging is one timed wait. The plant uses the TRUE α of the day and V_max of the
+mode asks). Charging is one timed wait, as long as the charging rule of the world says
+(planners.charging). The plant uses the TRUE α of the day and V_max of the
 edge; the controllers only see their estimates. Failures stop the vehicle for the rest of the
 day and are recorded: SOC reaching 0 strands it, the daily time limit passing makes it late.
 """
@@ -20,6 +21,7 @@ import simpy
 from controllers.agent import Level0Agent
 from controllers.dynamics import SOC, Constraints
 from controllers.signals import EdgeTrajectory
+from planners.charging import charge_at
 from planners.signals import EdgeObservation, VehiclePlan
 from sim.plant import Plant
 from sim.results import PlanRecord, Trace, Traversal, VehicleDay, Visit
@@ -126,12 +128,15 @@ def vehicle_process(
         a_node, stop = plan.stops[k].node, plan.stops[k]
         # -- charging: one timed wait (no stepping), cut at the time limit ----------------
         if stop.charge_time > 0:
-            wait = min(stop.charge_time, max(limit - now(), 0.0))
-            yield env.timeout(wait)
+            duration, _ = charge_at(stop, float(x[SOC]), cfg.charge_rate, cfg.battery,
+                                    cfg.charging)  # fmt: skip
+            wait = min(duration, max(limit - now(), 0.0))
+            if wait > 0:
+                yield env.timeout(wait)
             x[SOC] = min(cfg.battery, x[SOC] + cfg.charge_rate * wait)
             visits[-1].charge_time = wait
             record()
-            if wait < stop.charge_time:
+            if wait < duration:
                 late = True
                 break
         # -- drive the edge with Level 0 on the true plant --------------------------------

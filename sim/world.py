@@ -20,6 +20,8 @@ from typing import Annotated, Self
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from planners.charging import ChargingRule
+
 
 class NodeKind(StrEnum):
     """Role of a node of the task graph (Sec. III)."""
@@ -57,6 +59,12 @@ class WorldConfig(BaseModel):
     battery: PositiveFloat = Field(100.0, description="Full state of charge.")
     charge_rate: PositiveFloat = Field(3.0, description="Constant charging rate [SOC/s].")
     reserve: float = Field(0.0, ge=0, description="SOC the plan keeps at every node.")
+    charging: ChargingRule = Field(
+        "plan_soc",
+        description="At a charger: 'plan_soc' charges up to the SOC the plan departs with "
+        "(less after a surplus, longer after a deficit); 'plan_time' charges for the planned "
+        "time whatever the arrival SOC (planners.charging).",
+    )
     time_limit: PositiveFloat = Field(270.0, description="Daily time limit for every tour [s].")
     energy_prior_factor: float = Field(
         1.2,

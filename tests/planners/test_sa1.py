@@ -8,10 +8,11 @@ import pytest
 from planners.bounds import pe_bounds
 from planners.dm1 import DecisionMaker1
 from planners.instances import random_instance
+from planners.problem import ProblemData
 from planners.route_eval import evaluate_plan
 from planners.sa1 import SituationalAwareness1
 from planners.settings import Level1Settings
-from planners.signals import EdgeObservation, VehicleState
+from planners.signals import EdgeObservation, Stop, VehiclePlan, VehicleState
 
 
 def _sa1(n: int = 4, **kw: object) -> SituationalAwareness1:
@@ -107,3 +108,26 @@ def test_model_change_triggers_replan() -> None:
             sa.add_sample(i, j, k * problem.time[i, j], k * problem.energy[i, j])
     reasons = sa.divergence(p.vehicle, problem).reasons
     assert any("model change" in r for r in reasons)
+
+
+@pytest.mark.parametrize(
+    ("rule", "socs", "clock_at_depot"),
+    [("plan_soc", [50.0, 10.0], 10.0 + 10.0 / 3.0 + 20.0), ("plan_time", [60.0, 20.0], 40.0)],
+)
+def test_forecast_follows_the_problems_charging_rule(
+    rule: str, socs: list[float], clock_at_depot: float
+) -> None:
+    kinds = ("depot", "customer", "charger")
+    edges = {(i, j): (10.0, 40.0) for i in range(3) for j in range(i + 1, 3)}
+    problem = ProblemData.from_edges(kinds, edges, charging=rule, time_limit=1000.0)
+    zeros = np.zeros((3, 3))
+    sa = SituationalAwareness1(3, (zeros, problem.time), (zeros, problem.energy))
+    sa.start_day([VehicleState(0, 0, 100.0, 0.0)])
+    # the plan charges 10 s at the charger (60 → 90) and comes home with 10
+    stops = (Stop(0, 100.0, 0.0), Stop(2, 60.0, 10.0, 10.0), Stop(1, 50.0, 30.0),
+             Stop(0, 10.0, 40.0))  # fmt: skip
+    sa.set_plan(VehiclePlan(0, stops, served=(1,)))
+    sa.observe(EdgeObservation(0, 0, 2, 10.0, 20.0, 80.0, 10.0))  # 20 SOC better than planned
+    st = sa.plan_status(0, problem)
+    assert [s.soc for s in st.forecast] == pytest.approx(socs)
+    assert st.forecast[-1].time == pytest.approx(clock_at_depot)

@@ -190,17 +190,43 @@ def test_time_limit_marks_the_vehicle_late_and_stops_it() -> None:
     assert vd.end_time == pytest.approx(5.0, abs=0.11)
 
 
-def test_charging_is_one_timed_wait_without_control_steps() -> None:
-    cfg = WorldConfig(n_customers=1, n_chargers=1, grid_size=100.0, time_limit=1000.0)
+def _charge_gap(vd: VehicleDay) -> int:
+    """Index of the trace row before the charge: the only gap longer than a step."""
+    return int(np.flatnonzero(np.diff(vd.trace.t) > 0.15)[0])
+
+
+def test_charging_for_the_planned_time_is_one_timed_wait_without_control_steps() -> None:
+    cfg = WorldConfig(n_customers=1, n_chargers=1, grid_size=100.0, time_limit=1000.0,
+                      charging="plan_time")  # fmt: skip
     stops = [Stop(0, 100.0, 0.0), Stop(2, 80.0, 30.0, charge_time=4.0), Stop(0, 60.0, 60.0)]
     _, _, vd, events = _one_vehicle(cfg, stops)
     tr = vd.trace
-    i = int(np.flatnonzero(np.diff(tr.t) > 1.0)[0])  # the only gap longer than a step
+    i = _charge_gap(vd)
     assert tr.t[i + 1] - tr.t[i] == pytest.approx(4.0)
     assert tr.soc[i + 1] - tr.soc[i] == pytest.approx(min(4.0 * 3.0, 100.0 - tr.soc[i]))
     assert tr.edge_from[i + 1] == -1  # not driving while charging
     assert vd.visits[1].charge_time == pytest.approx(4.0)
     assert vd.returned and [e.to_node for e in events] == [2, 0]
+
+
+@pytest.mark.parametrize("planned_arrival", [40.0, 99.0])
+def test_charging_to_the_plan_soc_charges_the_deficit_only(planned_arrival: float) -> None:
+    # the plan departs the charger with SOC_ref + 4 s × 3 /s; the vehicle charges up to that
+    cfg = WorldConfig(n_customers=1, n_chargers=1, grid_size=100.0, time_limit=1000.0)
+    stops = [Stop(0, 100.0, 0.0), Stop(2, planned_arrival, 30.0, charge_time=4.0),
+             Stop(0, 0.0, 60.0)]  # fmt: skip
+    _, _, vd, _ = _one_vehicle(cfg, stops)
+    arrival = vd.visits[1].soc
+    target = min(planned_arrival + 12.0, 100.0)
+    assert vd.visits[1].charge_time == pytest.approx(max(target - arrival, 0.0) / 3.0)
+    if target > arrival:  # one timed wait up to the plan's SOC, no control step inside
+        tr = vd.trace
+        i = _charge_gap(vd)
+        assert tr.soc[i] == pytest.approx(arrival) and tr.soc[i + 1] == pytest.approx(target)
+        assert tr.edge_from[i + 1] == -1
+    else:  # arrived with more than the plan departs with: no charging at all
+        assert not np.any(np.diff(vd.trace.t) > 0.15)
+    assert vd.returned
 
 
 def test_on_divergence_replans_from_the_actual_state_and_records_the_cause() -> None:
