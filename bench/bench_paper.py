@@ -1,7 +1,8 @@
 """Paper reproduction targets (Sec. VI) on the default seed and on several seeds.
 
 Per seed, three 20-day runs of the `paper` preset: P_E = 0.95 and 0.5 with `never`
-re-planning (the paper's setting) and P_E = 0.5 with `on_divergence`. Checks:
+re-planning (the paper's setting) and P_E = 0.5 with `on_divergence`; a fourth run, P_E 0.5
+`never` with the other charging rule ('plan_time'), shows what that choice does. Checks:
   d1     day-1 customers per vehicle about six (within 6 ± 1.5)
   rise   P_E 0.95: customers planned on the last 5 days (mean) above day 1
   safe   P_E 0.95: no vehicle out of charge in 20 days
@@ -23,8 +24,10 @@ from sim.presets import preset
 CHECKS = ("d1", "rise", "safe", "fast", "fail", "ondiv")
 
 
-def _summary(pe: float, replan: str, seed: int) -> dict:
-    cfg = preset("paper").with_overrides(p_e=pe, replan=replan, seed=seed, record_traces=False)
+def _summary(pe: float, replan: str, seed: int, charging: str = "plan_soc") -> dict:
+    cfg = preset("paper").with_overrides(
+        p_e=pe, replan=replan, seed=seed, record_traces=False, world={"charging": charging}
+    )
     r = run(cfg)
     return {
         "planned": r.planned_per_day(),
@@ -54,16 +57,18 @@ def evaluate(seed: int, a: dict, b: dict, c: dict) -> dict:
 
 
 def main(n_seeds: int = 10, jobs: int = 2) -> None:
-    tasks = [(pe, rp, s) for s in range(n_seeds)
-             for pe, rp in ((0.95, "never"), (0.5, "never"), (0.5, "on_divergence"))]  # fmt: skip
+    runs = ((0.95, "never", "plan_soc"), (0.5, "never", "plan_soc"),
+            (0.5, "on_divergence", "plan_soc"), (0.5, "never", "plan_time"))  # fmt: skip
+    tasks = [(pe, rp, s, ch) for s in range(n_seeds) for pe, rp, ch in runs]
     with ProcessPoolExecutor(jobs) as ex:
         outs = list(ex.map(_summary, *zip(*tasks, strict=True)))
     rows = []
     for s in range(n_seeds):
-        a, b, c = outs[3 * s : 3 * s + 3]
+        a, b, c, d = outs[4 * s : 4 * s + 4]
         rows.append(evaluate(s, a, b, c))
         e = rows[-1]
-        strands = sum(b["strands"]), sum(c["strands"])
+        e["d"] = d
+        strands = sum(b["strands"]), sum(c["strands"]), sum(d["strands"])
         print(s, {k: e[k] for k in CHECKS}, a["planned"], b["planned"], strands, flush=True)
     ok = lambda e: "✓" if e else "✗"  # noqa: E731
     lines = [
@@ -76,10 +81,12 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         "within 6 ± 1.5; **rise** (0.95) mean planned customers of the last 5 days above day 1; "
         "**safe** (0.95) no vehicle out of charge in 20 days; **fast** (0.5) Σ planned over "
         "days 2–7 above 0.95's; **fail** (0.5) a vehicle out of charge within 14 days; "
-        "**ondiv** (0.5) fewer out-of-charge vehicle-days with on_divergence than never.",
+        "**ondiv** (0.5) fewer out-of-charge vehicle-days with on_divergence than never. "
+        "Vehicles charge up to the plan's departure SOC (`charging = plan_soc`); the column "
+        "*plan_time* is P_E 0.5 `never` with charging for the planned time instead.",
         "",
         "| seed | d1 (per vehicle) | planned/day P_E 0.95 | planned/day P_E 0.5 | first strand "
-        "0.5 | strands 0.5 never / on_div | d1 | rise | safe | fast | fail | ondiv |",
+        "0.5 | strands 0.5 never / on_div / plan_time | d1 | rise | safe | fast | fail | ondiv |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in rows:
@@ -87,7 +94,7 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         lines.append(
             f"| {e['seed']} | {'/'.join(map(str, a['d1']))} | {' '.join(map(str, a['planned']))}"
             f" | {' '.join(map(str, b['planned']))} | {e['first_fail'] or '-'} | "
-            f"{sum(b['strands'])} / {sum(c['strands'])} | "
+            f"{sum(b['strands'])} / {sum(c['strands'])} / {sum(e['d']['strands'])} | "
             + " | ".join(ok(e[k]) for k in CHECKS)
             + " |"
         )
@@ -98,13 +105,15 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         + " |"
     )
     allp = sum(all(e[k] for k in CHECKS) for e in rows)
-    strands = sum(sum(e["b"]["strands"]) for e in rows), sum(sum(e["c"]["strands"]) for e in rows)
+    strands = [sum(sum(e[r]["strands"]) for e in rows) for r in "bcd"]
+    fail_time = sum(any(e["d"]["strands"][:14]) for e in rows)
     lines += [
         "",
         f"All six checks on {allp}/{n_seeds} seeds; default seed 0: "
         + ", ".join(f"{k} {ok(rows[0][k])}" for k in CHECKS)
         + f". Out-of-charge vehicle-days at P_E 0.5 over all seeds: never {strands[0]}, "
-        f"on_divergence {strands[1]}. Late vehicle-days at P_E 0.95: "
+        f"on_divergence {strands[1]}; with plan_time charging {strands[2]} (a failure within 14 "
+        f"days on {fail_time}/{n_seeds} seeds). Late vehicle-days at P_E 0.95: "
         f"{sum(sum(e['a']['late']) for e in rows)}.",
         "",
         f"Reproduce: `.venv/bin/python -m bench.bench_paper {n_seeds} {jobs}`.",

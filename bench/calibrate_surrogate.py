@@ -2,24 +2,28 @@
 
 Each day DM1 plans from SA1's bounds; every planned edge is "driven" with energy α_ij(day)·d
 times a path factor growing with the turn at departure (Level 0 measured 1.00-1.19) and the
-bang-bang minimum
-time d/V + V/a plus a turn share; a stretch whose energy exceeds the SOC strands the
-vehicle. Used to scan grid size and time limit before confirming with the real engine
-(bench/bench_paper.py). Not a substitute for the engine: times and failures are approximate.
+bang-bang minimum time d/V + V/a plus a turn share; chargers follow the world's charging rule
+(planners.charging); a stretch whose energy exceeds the SOC strands the vehicle. Used to
+scan the world's free choices before confirming with the real engine (bench/bench_paper.py).
+Not a substitute for the engine: times and failures are approximate.
 
-Run: .venv/bin/python -m bench.calibrate_surrogate GRID LIMIT [SEEDS]
+Run: .venv/bin/python -m bench.calibrate_surrogate GRID LIMIT [SEEDS] [KEY=VALUE ...]
+(further WorldConfig overrides, e.g. reserve=1 energy_prior_factor=1.0 charging=plan_time)
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from concurrent.futures import ProcessPoolExecutor
 
+from bench.bench_paper import CHECKS, evaluate
+from planners.charging import charge_at
 from planners.dm1 import DecisionMaker1
 from planners.sa1 import SituationalAwareness1
 from planners.settings import Level1Settings
 from sim.engine import planning_problem
-from sim.world import NodeKind, WorldConfig, generate_world
+from sim.world import WorldConfig, generate_world
 
 A_MAX, DELTA_MAX = 5.0, math.pi / 2
 
@@ -46,7 +50,7 @@ def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[di
         for p in fleet.plans:
             soc, heading = cfg.battery, 0.0
             for a, b in zip(p.stops[:-1], p.stops[1:], strict=True):
-                soc = min(cfg.battery, soc + a.charge_time * cfg.charge_rate)
+                soc = charge_at(a, soc, cfg.charge_rate, cfg.battery, cfg.charging)[1]
                 h = math.atan2(pos[b.node, 1] - pos[a.node, 1], pos[b.node, 0] - pos[a.node, 0])
                 turn = (h - heading + math.pi) % (2 * math.pi) - math.pi
                 heading = h
@@ -62,17 +66,37 @@ def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[di
     return out
 
 
+def _summary(args: tuple[dict, int, float]) -> dict:
+    """The fields of bench_paper's run summary that the surrogate can give."""
+    overrides, seed, p_e = args
+    days = simulate(WorldConfig.model_validate(overrides), seed, p_e)
+    return {
+        "planned": [sum(d["planned"]) for d in days],
+        "d1": days[0]["planned"],
+        "strands": [d["strand"] for d in days],
+    }
+
+
 def main() -> None:
     grid, limit = float(sys.argv[1]), float(sys.argv[2])
     seeds = int(sys.argv[3]) if len(sys.argv) > 3 else 5
-    cfg = WorldConfig(grid_size=grid, time_limit=limit)
-    for seed in range(seeds):
-        for p_e in (0.95, 0.5):
-            r = simulate(cfg, seed, p_e)
-            planned = [sum(d["planned"]) for d in r]
-            strands = [i + 1 for i, d in enumerate(r) if d["strand"]]
-            customers = len(generate_world(cfg, seed).nodes_of(NodeKind.CUSTOMER))
-            print(f"seed {seed} P_E {p_e}: planned {planned} of {customers}, strands {strands}")
+    extra = dict(arg.split("=", 1) for arg in sys.argv[4:])
+    overrides = {"grid_size": grid, "time_limit": limit, **extra}
+    WorldConfig.model_validate(overrides)  # a bad override fails here, before the pool starts
+    tasks = [(overrides, s, p_e) for s in range(seeds) for p_e in (0.95, 0.5)]
+    with ProcessPoolExecutor(2) as ex:
+        outs = list(ex.map(_summary, tasks))
+    checks = [c for c in CHECKS if c != "ondiv"]  # on_divergence is not modelled here
+    passed = dict.fromkeys(checks, 0)
+    for s in range(seeds):
+        a, b = outs[2 * s], outs[2 * s + 1]
+        e = evaluate(s, a, b, b)
+        for c in checks:
+            passed[c] += bool(e[c])
+        marks = " ".join(f"{c}{'+' if e[c] else '-'}" for c in checks)
+        print(f"seed {s}: 0.95 {a['planned']}  0.5 {b['planned']} first strand "
+              f"{e['first_fail']}  {marks}")  # fmt: skip
+    print(f"{overrides}: seeds passing " + ", ".join(f"{c} {passed[c]}/{seeds}" for c in checks))
 
 
 if __name__ == "__main__":
