@@ -17,7 +17,7 @@ from sim.world import generate_world
 TARGET_S = 60.0
 
 
-def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int]:
+def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, int, float]:
     """Level 0 inside the engine, over the whole run.
 
     (pairs, rises): consecutive traversals of the same directed edge by the same vehicle from
@@ -25,12 +25,15 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int]:
     (same, same_rises): the subset where Level 0's model α̂ and SOC_ref were unchanged;
     (checked, below): node arrivals whose plan held under the true α (on every edge so far,
     α_true × Level 0's planned path length fitted in the planned energy bound), and how many
-    of them arrived below SOC_ref.
+    of them arrived below SOC_ref; (below_alpha, worst): how many of those had a true α above
+    Level 0's α̂ on the edge (Level 0 then plans with too low a rate and can only come close),
+    and the largest shortfall.
     """
     dt = cfg.level0.dt
     world = generate_world(cfg.world, cfg.seed)
     last: dict[tuple[int, int, int, int], tuple[float, float, float]] = {}
-    pairs = rises = same = same_rises = checked = below = 0
+    pairs = rises = same = same_rises = checked = below = below_alpha = 0
+    worst = 0.0
     for day in res.days:
         alpha = world.alpha_for_day(day.day)
         for v in day.vehicles:
@@ -56,8 +59,12 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int]:
                 ok &= alpha[a, b] * path <= start - plan.soc_ref[k]
                 if ok and start <= cfg.world.battery:
                     checked += 1
-                    below += v.visits[k].soc < v.visits[k].planned_soc - 1e-6
-    return pairs, rises, same, same_rises, checked, below
+                    short = v.visits[k].planned_soc - v.visits[k].soc
+                    if short > 1e-6:
+                        below += 1
+                        below_alpha += tr.alpha_true > tr.alpha_hat
+                        worst = max(worst, short)
+    return pairs, rises, same, same_rises, checked, below, below_alpha, worst
 
 
 def main(days: int = 20) -> None:
@@ -101,12 +108,13 @@ def main(days: int = 20) -> None:
         "(α_true × Level 0's planned path within the planned energy on every edge so far).",
         "",
         "| P_E | repeated traversals | time rose > 1 step | same α̂, SOC_ref | rose > 1 step | "
-        "arrivals checked | below SOC_ref |",
-        "|---|---|---|---|---|---|---|",
+        "arrivals checked | below SOC_ref | of which α_true > α̂ | largest shortfall [SOC] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for pe, _, _, (pairs, rises, same, same_rises, checked, below) in rows:
+    for pe, _, _, (pairs, rises, same, same_rises, checked, below, b_alpha, worst) in rows:
         lines.append(
-            f"| {pe:g} | {pairs} | {rises} | {same} | {same_rises} | {checked} | {below} |"
+            f"| {pe:g} | {pairs} | {rises} | {same} | {same_rises} | {checked} | {below} | "
+            f"{b_alpha} | {worst:.3f} |"
         )
     lines += ["", "Reproduce: `.venv/bin/python -m bench.bench_engine`."]
     write_section("engine", "\n".join(lines))

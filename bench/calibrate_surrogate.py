@@ -1,11 +1,11 @@
 """Cheap calibration surrogate of the paper run: Level 1 + eq. (pe), no Level 0 solves.
 
-Each day DM1 plans from SA1's bounds; every planned edge is "driven" with energy α_ij(day)·d
-times a path factor growing with the turn at departure (Level 0 measured 1.00-1.19) and the
-bang-bang minimum time d/V + V/a plus a turn share; chargers follow the world's charging rule
-(planners.charging); a stretch whose energy exceeds the SOC strands the vehicle. Used to
-scan the world's free choices before confirming with the real engine (bench/bench_paper.py).
-Not a substitute for the engine: times and failures are approximate.
+Each day DM1 plans from SA1's bounds; every planned edge is "driven" with energy α_ij(day)
+times a path longer than the line by a length growing with the turn at departure (as Level
+0's), and the bang-bang minimum time d/V + V/a plus a turn share; chargers follow the
+world's charging rule (planners.charging); a stretch whose energy exceeds the SOC strands
+the vehicle. Used to scan the world's free choices before confirming with the real engine
+(bench/bench_paper.py). Not a substitute for the engine: times and failures are approximate.
 
 Run: .venv/bin/python -m bench.calibrate_surrogate GRID LIMIT [SEEDS] [KEY=VALUE ...]
 (further WorldConfig overrides, e.g. reserve=1 energy_prior_factor=1.0 charging=plan_time)
@@ -54,8 +54,11 @@ def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[di
                 h = math.atan2(pos[b.node, 1] - pos[a.node, 1], pos[b.node, 0] - pos[a.node, 0])
                 turn = (h - heading + math.pi) % (2 * math.pi) - math.pi
                 heading = h
-                # Level 0 turns partly while moving: measured path / distance 1.00-1.19
-                e = alpha[a.node, b.node] * dist[a.node, b.node] * (1 + 0.15 * abs(turn) / math.pi)
+                # Level 0 turns partly while moving: its path is longer than the line by a
+                # length growing with the turn (engine, 150 m grid: median 0.7 m at a turn of
+                # 1.5-2 rad, 1.8 m at 2-2.5, 3.4 m at 2.5-π; max 4.9 m)
+                path = dist[a.node, b.node] + 4.5 * (abs(turn) / math.pi) ** 3
+                e = alpha[a.node, b.node] * path
                 if e >= soc:
                     rec["strand"] = True
                     break

@@ -47,7 +47,7 @@ class WorldConfig(BaseModel):
     n_chargers: int = Field(2, ge=0, le=20, description="Charging stations.")
     n_vehicles: int = Field(2, ge=1, le=20, description="Fleet size M.")
     grid_size: PositiveFloat = Field(
-        250.0, description="Side of the square [0, grid_size]^2 on which nodes are uniform [m]."
+        225.0, description="Side of the square [0, grid_size]^2 on which nodes are uniform [m]."
     )
     depot_at_center: bool = Field(
         False, description="Place the depot at the grid centre instead of uniformly at random."
@@ -65,14 +65,18 @@ class WorldConfig(BaseModel):
         "(less after a surplus, longer after a deficit); 'plan_time' charges for the planned "
         "time whatever the arrival SOC (planners.charging).",
     )
-    time_limit: PositiveFloat = Field(270.0, description="Daily time limit for every tour [s].")
+    time_limit: PositiveFloat = Field(160.0, description="Daily time limit for every tour [s].")
     energy_prior_factor: float = Field(
-        1.2,
+        1.0,
         ge=1.0,
-        description=(
-            "Prior upper energy bound b_max,E = alpha_max × distance × factor; the factor covers "
-            "paths longer than the straight line (turning at departure)."
-        ),
+        description="Prior upper energy bound b_max,E = alpha_max × (factor × distance + "
+        "energy_prior_extra): the worst rate over the straight line ...",
+    )
+    energy_prior_extra: float = Field(
+        6.0,
+        ge=0,
+        description="... plus this path allowance [m]: Level 0 turns partly while already "
+        "moving, so its path is longer than the straight line by up to ~5 m (measured).",
     )
     time_prior_speed: PositiveFloat | None = Field(
         None,
@@ -159,7 +163,7 @@ class World:
         off_diag = 1.0 - np.eye(self.n_nodes)
         speed = self.v_limit if cfg.time_prior_speed is None else cfg.time_prior_speed
         t_hi = (d / speed + cfg.time_prior_extra) * off_diag
-        e_hi = cfg.alpha_max * d * cfg.energy_prior_factor
+        e_hi = cfg.alpha_max * (d * cfg.energy_prior_factor + cfg.energy_prior_extra) * off_diag
         zeros = np.zeros_like(d)
         return zeros, t_hi, zeros.copy(), e_hi
 

@@ -320,10 +320,11 @@ def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running")
+        # a running run cannot be deleted (checked before the cancel: once cancel is asked the
+        # run may stop between two requests, and a stopped run may be deleted)
+        assert c.delete(f"/runs/{run_id}").status_code == 409
         r = c.post(f"/runs/{run_id}/cancel")
         assert r.status_code == 202 and r.json()["cancel_requested"]
-        if c.get(f"/runs/{run_id}").json()["status"] == "running":  # until the day ends
-            assert c.delete(f"/runs/{run_id}").status_code == 409
         run = wait_for(c, run_id, finished)
         assert run["status"] == "cancelled"
         assert run["progress"]["days_done"] < 20

@@ -45,8 +45,11 @@ def test_priors_cover_the_worst_straight_line_energy() -> None:
     world = generate_world(WorldConfig(), seed=0)
     t_lo, t_hi, e_lo, e_hi = world.prior_bounds()
     assert np.all(e_hi >= world.alpha_hi * world.distances)
+    # ... plus the path allowance for turning while moving (measured extra path ≤ 4.9 m)
+    off = ~np.eye(world.n_nodes, dtype=bool)
+    assert np.all(e_hi[off] >= world.alpha_hi[off] * (world.distances[off] + 4.9))
     assert np.all(t_lo == 0) and np.all(e_lo == 0)
-    assert np.all(np.diag(t_hi) == 0)
+    assert np.all(np.diag(t_hi) == 0) and np.all(np.diag(e_hi) == 0)
 
 
 def test_invalid_config_names_the_field() -> None:
