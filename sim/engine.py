@@ -95,6 +95,15 @@ class Engine:
         self.timers["level1"] += time.perf_counter() - t0
         return plan, reasons
 
+    def on_strand(self, vehicle: int, obs: EdgeObservation) -> None:
+        """SA1 learns the whole-edge estimate of a traversal that emptied the battery."""
+        t0 = time.perf_counter()
+        self.sa1.add_sample(obs.from_node, obs.to_node, obs.time, obs.energy)
+        i, j = min(obs.from_node, obs.to_node), max(obs.from_node, obs.to_node)
+        rec = self.edges.setdefault(f"{i}-{j}", EdgeLearning(i, j))
+        rec.observations.append((self._day, vehicle, obs.time, obs.energy))
+        self.timers["level1"] += time.perf_counter() - t0
+
     # -- one day ------------------------------------------------------------------------------
     def run_day(self, day: int) -> DayResult:
         self._day = day
@@ -115,6 +124,7 @@ class Engine:
             on_arrival=self.on_arrival,
             record_traces=self.config.record_traces,
             timers=self.timers,
+            on_strand=self.on_strand,
         )
         out: list[VehicleDay] = []
         procs = [

@@ -32,6 +32,29 @@ MAX_RESTARTS = 3
 
 # Level 1 callback at a node arrival: (vehicle, observation) -> (new plan or None, reasons).
 ArrivalHandler = Callable[[int, EdgeObservation, list[int]], tuple[VehiclePlan | None, str]]
+# Level 1 callback when a vehicle strands mid-edge: (vehicle, whole-edge estimate).
+StrandHandler = Callable[[int, EdgeObservation], None]
+MIN_PROGRESS = 0.25  # extrapolate a stranded traversal from at least a quarter of the edge
+
+
+def whole_edge_estimate(
+    vehicle: int, edge: tuple[int, int], origin: np.ndarray, goal: np.ndarray, x: np.ndarray,
+    time_so_far: float, energy_so_far: float, now: float,
+) -> EdgeObservation:  # fmt: skip
+    """ô1 of a traversal cut short by an empty battery, extrapolated to the whole edge.
+
+    SA1 learns whole-edge totals; a stranded traversal measured only a part, so its time and
+    energy are scaled by the share of the edge covered (along-track, at least MIN_PROGRESS).
+    The start of an edge (turning, accelerating) costs more per metre than the rest, so the
+    estimate errs high, the safe side for an upper bound. Without it the edge that emptied
+    the battery would keep its optimistic bound and the same plan would fail again.
+    """
+    line = goal - origin
+    progress = float(np.dot(x[:2] - origin, line) / max(float(np.dot(line, line)), 1e-12))
+    share = min(max(progress, MIN_PROGRESS), 1.0)
+    return EdgeObservation(
+        vehicle, edge[0], edge[1], time_so_far / share, energy_so_far / share, float(x[SOC]), now
+    )
 
 
 def plan_record(plan: VehiclePlan, t: float, cause: str) -> PlanRecord:
@@ -58,6 +81,7 @@ class DayContext:
     on_arrival: ArrivalHandler
     record_traces: bool
     timers: dict[str, float]  # accumulated wall time: level0, plant
+    on_strand: StrandHandler | None = None
 
 
 class _TraceBuffer:
@@ -228,6 +252,10 @@ def vehicle_process(
                 plan_soc=bp.states[:, SOC].copy(),
             )
         )
+        if stranded and ctx.on_strand is not None:
+            est = whole_edge_estimate(vehicle, edge, np.asarray(origin), np.asarray(goal), x,
+                                      len(us) * dt, soc0 - float(x[SOC]), now())  # fmt: skip
+            ctx.on_strand(vehicle, est)
         if not arrived:
             record()
             break

@@ -49,8 +49,9 @@ def day_table(result: RunResult) -> str:
     ]
     for d in result.days:
         sp = " ".join(f"{v.customers_served}/{v.customers_planned}" for v in d.vehicles)
-        plan = min(v.min_soc_planned for v in d.vehicles)
-        act = min(v.min_soc_actual for v in d.vehicles)
+        # + 0.0 after rounding: a plan that ends at SOC -1e-15 prints as 0.0, not -0.0
+        plan = round(min(v.min_soc_planned for v in d.vehicles), 1) + 0.0
+        act = round(min(v.min_soc_actual for v in d.vehicles), 1) + 0.0
         fails = ",".join(
             f"v{v.vehicle + 1}:" + ("strand" if v.stranded else "late" if v.late else "lost")
             for v in d.vehicles

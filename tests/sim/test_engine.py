@@ -13,7 +13,7 @@ import simpy
 
 from controllers.agent import Level0Agent
 from controllers.settings import Level0Settings
-from planners.signals import Stop, VehiclePlan
+from planners.signals import EdgeObservation, Stop, VehiclePlan
 from sim.config import RunConfig
 from sim.engine import Engine, run
 from sim.results import VehicleDay, to_dict
@@ -142,7 +142,12 @@ def test_arrival_soc_meets_soc_ref_when_the_plan_holds_under_the_true_alpha(smal
     assert checked > 0
 
 
-def _one_vehicle(world_cfg: WorldConfig, stops: list[Stop], days_alpha: float | None = None):
+def _one_vehicle(
+    world_cfg: WorldConfig,
+    stops: list[Stop],
+    days_alpha: float | None = None,
+    strands: list | None = None,
+):
     world = generate_world(world_cfg, 0)
     env = simpy.Environment()
     agent = Level0Agent(Level0Settings())
@@ -153,7 +158,12 @@ def _one_vehicle(world_cfg: WorldConfig, stops: list[Stop], days_alpha: float | 
         events.append(obs)
         return None, ""
 
-    ctx = DayContext(world, 1, alpha, 0.0, on_arrival, True, {"level0": 0.0, "plant": 0.0})
+    def on_strand(vehicle, obs):
+        if strands is not None:
+            strands.append(obs)
+
+    ctx = DayContext(world, 1, alpha, 0.0, on_arrival, True, {"level0": 0.0, "plant": 0.0},
+                     on_strand=on_strand)  # fmt: skip
     plan = VehiclePlan(0, tuple(stops), served=tuple(s.node for s in stops if s.node not in (0,)))
     out: list[VehicleDay] = []
     env.process(vehicle_process(env, 0, agent, plan, ctx, out))
@@ -168,8 +178,17 @@ def test_running_out_of_charge_strands_the_vehicle_and_still_feeds_sa0() -> None
     far = int(np.argmax(world.distances[0, 1:3])) + 1
     assert world.distances[0, far] * 2 * 0.5 > 100
     stops = [Stop(0, 100.0, 0.0), Stop(far, 50.0, 100.0), Stop(0, 0.0, 200.0)]
-    _, agent, vd, _ = _one_vehicle(cfg, stops, days_alpha=0.5)
+    strands: list = []
+    _, agent, vd, _ = _one_vehicle(cfg, stops, days_alpha=0.5, strands=strands)
     assert vd.stranded and not vd.returned and vd.failed
+    # Level 1 gets the stranded traversal as a whole-edge estimate: more than what was spent,
+    # about α × the edge's length, on the high side
+    (est,) = strands
+    last = vd.traversals[-1]
+    edge_energy = 0.5 * world.distances[last.from_node, last.to_node]
+    assert est.energy > last.executed_energy
+    assert edge_energy <= est.energy <= 1.15 * edge_energy
+    assert est.time > last.executed_time
     assert vd.min_soc_actual == 0.0 and vd.trace.soc[-1] == 0.0
     assert vd.traversals[-1].arrived is False
     # the strand stops the vehicle: no control step after SOC hit 0
@@ -257,3 +276,14 @@ def test_config_errors_name_the_field() -> None:
         RunConfig(focus_edge=(0, 99))
     with pytest.raises(ValueError, match="replan"):
         RunConfig(replan="sometimes")
+
+
+def test_a_stranded_traversal_teaches_sa1_its_whole_edge_estimate() -> None:
+    engine = Engine(RunConfig(days=1, seed=1, p_e=0.5, world=SMALL, focus_edge=(0, 1)))
+    for e in (10.0, 11.0):  # two low samples: eq. (pe) gives an optimistic bound
+        engine.sa1.add_sample(0, 1, 5.0, e)
+    before = engine.sa1.model().energy_hi[0, 1]
+    engine.on_strand(0, EdgeObservation(0, 0, 1, 6.0, 20.0, 0.0, 50.0))
+    assert engine.sa1.samples(0, 1)[-1] == (6.0, 20.0)
+    assert engine.sa1.model().energy_hi[0, 1] > max(before, 20.0)
+    assert engine.edges["0-1"].observations[-1][2:] == (6.0, 20.0)
