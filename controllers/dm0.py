@@ -188,7 +188,7 @@ class DecisionMaker0:
         u = w[: 2 * n].reshape(n, NU)
         nxt = np.empty_like(w)
         nxt[: 2 * n - NU] = w[NU : 2 * n]
-        nxt[2 * n - NU : 2 * n] = u[-1] * 0.0
+        nxt[2 * n - NU : 2 * n] = 0.0
         nxt[2 * n : 2 * n + kk] = lam
         nxt[2 * n + kk :] = self.lmpc.w_slack
         self._w = nxt

@@ -17,12 +17,12 @@ use :func:`charge_at`, so the two never disagree.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 from planners.signals import Stop
 
 ChargingRule = Literal["plan_soc", "plan_time"]
-CHARGING_RULES: tuple[str, ...] = ("plan_soc", "plan_time")
+CHARGING_RULES: tuple[str, ...] = get_args(ChargingRule)
 
 
 def departure_soc(stop: Stop, rate: float, battery: float) -> float:

@@ -14,6 +14,8 @@ from enum import StrEnum
 
 import numpy as np
 
+from planners.charging import CHARGING_RULES, ChargingRule
+
 
 class NodeKind(StrEnum):
     """Role of a node of the task graph G(D, R)."""
@@ -43,7 +45,7 @@ class ProblemData:
     reserve_soc: float = 0.0
     charge_rate: float = 3.0
     time_limit: float = float("inf")
-    charging: str = "plan_soc"  # planners.charging.ChargingRule
+    charging: ChargingRule = "plan_soc"
     customers: tuple[int, ...] = field(init=False)
     chargers: tuple[int, ...] = field(init=False)
     depot: int = field(init=False)
@@ -87,8 +89,8 @@ class ProblemData:
             raise ValueError(f"charge_rate: must be > 0, got {self.charge_rate}")
         if np.isnan(self.time_limit) or self.time_limit <= 0:
             raise ValueError(f"time_limit: must be > 0, got {self.time_limit}")
-        if self.charging not in ("plan_soc", "plan_time"):
-            raise ValueError(f"charging: must be 'plan_soc' or 'plan_time', got {self.charging!r}")
+        if self.charging not in CHARGING_RULES:
+            raise ValueError(f"charging: must be one of {CHARGING_RULES}, got {self.charging!r}")
         object.__setattr__(self, "depot", depots[0])
         object.__setattr__(
             self, "customers", tuple(i for i, k in enumerate(kinds) if k is NodeKind.CUSTOMER)

@@ -160,7 +160,7 @@ class SituationalAwareness1:
         cur = self.state(vehicle)
         m = self.model()
         rate, cap, rule = problem.charge_rate, problem.battery_capacity, problem.charging
-        wait, soc = charge_at(plan.stops[k], cur.soc, rate, cap, rule)  # type: ignore[arg-type]
+        wait, soc = charge_at(plan.stops[k], cur.soc, rate, cap, rule)
         clock = cur.time + wait
         ok = cur.soc >= problem.reserve_soc - 1e-9
         fc = []
@@ -169,7 +169,7 @@ class SituationalAwareness1:
             clock += float(m.time_hi[a.node, b.node])
             fc.append(VehicleState(vehicle, b.node, soc, clock))
             ok &= soc >= problem.reserve_soc - 1e-9
-            wait, soc = charge_at(b, soc, rate, cap, rule)  # type: ignore[arg-type]
+            wait, soc = charge_at(b, soc, rate, cap, rule)
             clock += wait
         ok &= clock <= problem.time_limit + 1e-9
         return PlanStatus(vehicle, tuple(self._states[vehicle]), tuple(fc), k + 1, bool(ok))

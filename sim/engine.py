@@ -80,9 +80,7 @@ class Engine:
         """SA1 update, divergence test, and (mode on_divergence) DM1 re-plan of the vehicle."""
         t0 = time.perf_counter()
         self.sa1.observe(obs)
-        i, j = min(obs.from_node, obs.to_node), max(obs.from_node, obs.to_node)
-        rec = self.edges.setdefault(f"{i}-{j}", EdgeLearning(i, j))
-        rec.observations.append((self._day, vehicle, obs.time, obs.energy))
+        self._record_observation(vehicle, obs)
         div = self.sa1.divergence(vehicle, self.problem)
         reasons = "; ".join(div.reasons)
         plan = None
@@ -99,10 +97,14 @@ class Engine:
         """SA1 learns the whole-edge estimate of a traversal that emptied the battery."""
         t0 = time.perf_counter()
         self.sa1.add_sample(obs.from_node, obs.to_node, obs.time, obs.energy)
+        self._record_observation(vehicle, obs)
+        self.timers["level1"] += time.perf_counter() - t0
+
+    def _record_observation(self, vehicle: int, obs: EdgeObservation) -> None:
+        """Keep the sample SA1 learned in the run's per-edge history (results, service)."""
         i, j = min(obs.from_node, obs.to_node), max(obs.from_node, obs.to_node)
         rec = self.edges.setdefault(f"{i}-{j}", EdgeLearning(i, j))
         rec.observations.append((self._day, vehicle, obs.time, obs.energy))
-        self.timers["level1"] += time.perf_counter() - t0
 
     # -- one day ------------------------------------------------------------------------------
     def run_day(self, day: int) -> DayResult:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from planners.charging import charge_at, departure_soc
+from planners.problem import ProblemData
 from planners.signals import Stop
 
 STOP = Stop(node=3, soc_ref=20.0, k_ref=50.0, charge_time=10.0)  # departs with 20 + 30 = 50
@@ -32,3 +33,9 @@ def test_no_planned_charge_means_no_wait_under_either_rule() -> None:
 
 def test_departure_soc_is_capped_at_a_full_battery() -> None:
     assert departure_soc(Stop(3, 90.0, 0.0, charge_time=10.0), 3.0, 100.0) == 100.0
+
+
+def test_problem_data_rejects_an_unknown_charging_rule() -> None:
+    edges = {(0, 1): (1.0, 1.0)}
+    with pytest.raises(ValueError, match="charging: must be one of"):
+        ProblemData.from_edges(("depot", "customer"), edges, charging="whenever")
