@@ -7,7 +7,7 @@
    customers served, then least tour time, under the upper bounds T̂, Ê.
 4. Improvement: relocate / swap moves of customers between groups, each judged by
    exact re-solves of the two groups involved, first improvement accepted, within a
-   deterministic work budget (Σ 2^|group| over re-solves).
+   deterministic work budget (labels the exact re-solves expand).
 Every plan is checked with the independent evaluator before it is returned.
 """
 
@@ -76,18 +76,56 @@ class DecisionMaker1:
         """Re-plan one vehicle from its current node, SOC and time over ``customers``.
 
         ``customers`` are the vehicle's customers not yet served. If no route brings
-        the vehicle home feasibly, the plan is the direct way home, ``feasible=False``.
+        the vehicle home feasibly, the plan is the rescue route of :meth:`_rescue`,
+        ``feasible=False``.
         """
         prob = self.planning_problem(problem, model)
+        todo = [c for c in customers if c != state.node]
         route = route_group(
             prob,
-            [c for c in customers if c != state.node],
+            todo,
             start_node=state.node,
             start_soc=state.soc,
             start_time=state.time,
             charge_policy=self.settings.charge_policy,
         )
+        if not route.feasible:
+            route = self._rescue(prob, state, todo)
         return self._vehicle_plan(prob, state.vehicle, route, state.soc, state.time)
+
+    def _rescue(self, prob: ProblemData, state: VehicleState, todo: Sequence[int]) -> Route:
+        """The least bad route when none is feasible under the bounds (``feasible=False``).
+
+        If the depot is within the SOC, the direct way home (the vehicle will be late, not
+        stranded). Otherwise the charger the bounds say is cheapest to reach, a full charge
+        there, and the best route on from it: heading home directly with too little charge
+        would make running out of charge certain.
+        """
+        node, depot, reserve = state.node, prob.depot, prob.reserve_soc
+        home = (node,) if node == depot else (node, depot)
+        if state.soc - float(prob.energy[node, depot]) >= reserve - 1e-9:
+            return Route(home, (0.0,) * len(home), (), float("inf"), False)
+        if node in prob.chargers:  # the router already tried every charge here: fill up, go
+            fill = (prob.battery_capacity - state.soc) / prob.charge_rate
+            return Route(home, (fill, 0.0), (), float("inf"), False)
+        if not prob.chargers:
+            return Route(home, (0.0,) * len(home), (), float("inf"), False)
+        c = min(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
+        arrival = state.soc - float(prob.energy[node, c])
+        charge = (prob.battery_capacity - arrival) / prob.charge_rate
+        t_c = state.time + float(prob.time[node, c]) + charge
+        on = route_group(
+            prob,
+            todo,
+            start_node=c,
+            start_soc=prob.battery_capacity,
+            start_time=t_c,
+            charge_policy=self.settings.charge_policy,
+        )
+        nodes = (node, *on.nodes)
+        charges = (0.0, charge + on.charge_times[0], *on.charge_times[1:])
+        tour = t_c - state.time + (on.tour_time if on.feasible else float(prob.time[c, depot]))
+        return Route(nodes, charges, on.served if on.feasible else (), tour, False)
 
     def plan(
         self,
@@ -125,7 +163,11 @@ class DecisionMaker1:
             return cache[key]
 
         routes = [solve(i, g) for i, g in enumerate(groups)]
-        groups, routes = self._improve(prob, groups, routes, solve)
+
+        def cached(i: int, group: Sequence[int]) -> bool:
+            return (i, frozenset(group)) in cache
+
+        groups, routes = self._improve(prob, groups, routes, solve, cached)
         plans = tuple(
             self._vehicle_plan(prob, i, r, states[i].soc, states[i].time)
             for i, r in enumerate(routes)
@@ -144,6 +186,7 @@ class DecisionMaker1:
         groups: list[list[int]],
         routes: list[Route],
         solve,
+        cached,
     ) -> tuple[list[list[int]], list[Route]]:
         """Relocate / swap improvement with exact re-solves, first improvement, budgeted."""
         budget = self.settings.improvement_budget
@@ -192,12 +235,13 @@ class DecisionMaker1:
                 gb = [x for x in groups[b] if x != w] + list(us)
                 # A customer a's route leaves out is dropped from a at no cost.
                 keep_a = w is None and not set(us) & set(routes[a].served)
-                cost = (0 if keep_a else 2 ** len(ga)) + 2 ** len(gb)
-                if cost > budget:
-                    continue
-                budget -= cost
+                if budget <= 0:
+                    break
+                # Only new exact solves spend budget: a group seen before is a cache hit.
+                fresh_a, fresh_b = not keep_a and not cached(a, ga), not cached(b, gb)
                 ra = routes[a] if keep_a else solve(a, ga)
                 rb = solve(b, gb)
+                budget -= (ra.work if fresh_a else 0) + (rb.work if fresh_b else 0)
                 trial = list(routes)
                 trial[a], trial[b] = ra, rb
                 if value(trial) > (cur[0], cur[1] + 1e-9):

@@ -32,7 +32,7 @@ import itertools
 import weakref
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -51,6 +51,8 @@ class Route:
     served: tuple[int, ...]
     tour_time: float
     feasible: bool
+    # labels the exact search expanded: its deterministic work, what DM1's budget counts
+    work: int = field(default=0, compare=False)
 
 
 @dataclass(frozen=True)
@@ -197,6 +199,7 @@ def route_group(
     h0 = full if s_is_ch else b0
     layers: list[dict[int, dict[int, list[list]]]] = [dict() for _ in range(len(cust) + 1)]
     best: tuple[int, float, list] | None = None
+    work = 0
     if h0 >= -EPS:
         layers[0][0] = {s: [[0.0, 0.0, h0, s, None, True, f(0.0), 0.0]]}
     for p, layer in enumerate(layers):
@@ -221,6 +224,7 @@ def route_group(
                     if insert(bucket, t2, e2, full, c, lab):
                         queue.append(bucket[-1])
             for v, labs in buckets.items():
+                work += len(labs)
                 home_t = tw[v][depot] if v != depot else 0.0
                 home_e = ew[v][depot] if v != depot else 0.0
                 moves = [m for m in to_cust[v] if not mask & m[0]]
@@ -251,7 +255,7 @@ def route_group(
                         insert(bucket, t2, e2, h2, w, lab)
     if best is None:
         nodes = (s,) if s == depot else (s, depot)
-        return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False)
+        return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False, work)
     path: list[int] = []
     lab: list | None = best[2]
     while lab is not None:
@@ -263,7 +267,7 @@ def route_group(
     charge = distribute_charge(problem, path, soc0, charge_policy)
     travel = sum(problem.time[a, b] for a, b in itertools.pairwise(path))
     served = tuple(v for v in path if problem.kinds[v] is NodeKind.CUSTOMER and v != s)
-    return Route(tuple(path), charge, served, float(travel + sum(charge)), True)
+    return Route(tuple(path), charge, served, float(travel + sum(charge)), True, work)
 
 
 def unservable_customers(problem: ProblemData) -> tuple[int, ...]:

@@ -179,8 +179,8 @@ class SituationalAwareness1:
 
         Reasons: SOC below SOC_ref by more than ``soc_threshold``; time past k_ref by more
         than ``time_threshold``; the upper bounds summed over the plan's remaining edges
-        changed by more than ``model_change_threshold`` (relative) since the plan was
-        made; or the forecast π̂1 under the current model is infeasible.
+        rose by more than ``model_change_threshold`` (relative) since the plan was made;
+        or the forecast π̂1 under the current model is infeasible.
         """
         plan = self._plans.get(vehicle)
         if plan is None:
@@ -206,9 +206,11 @@ class SituationalAwareness1:
             ):
                 before = sum(float(o_hi[a, b]) for a, b in legs)
                 after = sum(float(n_hi[a, b]) for a, b in legs)
-                if before > 0 and abs(after - before) / before > s.model_change_threshold:
+                # One-sided: a fall leaves the plan safer than thought, and re-planning on it
+                # would only spend the margin (less charge, tighter times).
+                if before > 0 and (after - before) / before > s.model_change_threshold:
                     reasons.append(
-                        f"model change: {name} bound of the rest {before:.4g}→{after:.4g}"
+                        f"model change: {name} bound of the rest rose {before:.4g}→{after:.4g}"
                     )
             if cur.node == ref.node and not self.plan_status(vehicle, problem).forecast_feasible:
                 reasons.append("forecast under the current model is infeasible")

@@ -37,8 +37,9 @@ class Level1Settings(BaseModel):
     model_change_threshold: float = Field(
         0.2,
         ge=0.0,
-        description="Re-plan when the upper bounds (time and energy) summed over the plan's "
-        "remaining edges changed by more than this fraction since the plan was made.",
+        description="Re-plan when the upper bounds (time or energy) summed over the plan's "
+        "remaining edges rose by more than this fraction since the plan was made (a fall "
+        "makes the plan safer and triggers nothing).",
     )
     charge_policy: Literal["lazy", "eager"] = Field(
         "lazy",
@@ -51,11 +52,11 @@ class Level1Settings(BaseModel):
         3, ge=1, description="Number of clustering seeds (farthest-first rotations) tried by DM1."
     )
     improvement_budget: int = Field(
-        1024,
+        20_000,
         ge=0,
-        description="Work budget of DM1's relocate/swap improvement of the clustering, in units "
-        "of Σ 2^|group| over the exact group re-solves it tries (the exact search grows like "
-        "2^|group|). A count, not a wall-clock time, so plans are deterministic. The default "
-        "1024 keeps the paper-size day plan under 1 s: with two groups of 10 it allows no "
-        "move there, while small groups get dozens of moves.",
+        description="Work budget of DM1's relocate/swap improvement of the clustering: the "
+        "labels its exact group re-solves may expand in total (Route.work; a re-solve of a "
+        "group seen before is free). The improvement stops when a pass finds nothing better "
+        "or the budget is spent. A count, not a wall-clock time, so plans are deterministic; "
+        "one label costs ~8 µs here, so the default bounds the improvement near 0.2 s.",
     )

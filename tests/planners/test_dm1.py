@@ -9,6 +9,7 @@ from planners.dm1 import DecisionMaker1
 from planners.instances import random_instance
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_plan
+from planners.routing import route_group
 from planners.settings import Level1Settings
 from planners.signals import EdgeBounds, VehicleState
 
@@ -94,3 +95,45 @@ def test_single_vehicle_fleet_gets_everything_in_one_group() -> None:
     plan = DecisionMaker1().plan(problem)
     assert isinstance(problem, ProblemData)
     assert plan.n_served == 6 and len(plan.plans) == 1
+
+
+def _rescue_problem(time_limit: float) -> ProblemData:
+    """Depot 0, customers 1 and 2, chargers 3 (10 away from 1) and 4 (30 away)."""
+    kinds = ("depot", "customer", "customer", "charger", "charger")
+    energy = {(0, 1): 60, (0, 2): 30, (0, 3): 50, (0, 4): 40, (1, 2): 40, (1, 3): 10,
+              (1, 4): 30, (2, 3): 20, (2, 4): 40, (3, 4): 40}  # fmt: skip
+    edges = {ij: (e / 2.0, float(e)) for ij, e in energy.items()}
+    return ProblemData.from_edges(kinds, edges, time_limit=time_limit)
+
+
+def test_replan_with_no_feasible_route_heads_for_the_cheapest_charger() -> None:
+    problem = _rescue_problem(time_limit=1000.0)
+    # SOC 8 at customer 1: not even charger 3 (bound 10) is within reach under the bounds.
+    new = DecisionMaker1().replan(problem, VehicleState(0, 1, 8.0, 0.0), [2])
+    assert not new.feasible
+    assert new.nodes == (1, 3, 2, 0)  # not the direct way home (60 > 8: certain to strand)
+    at3 = new.stops[1]
+    assert at3.soc_ref == pytest.approx(-2.0)
+    assert at3.soc_ref + at3.charge_time * problem.charge_rate == pytest.approx(100.0)
+    assert new.served == (2,)
+    assert [s.soc_ref for s in new.stops[2:]] == pytest.approx([80.0, 50.0])
+
+
+def test_replan_late_but_within_charge_goes_straight_home() -> None:
+    problem = _rescue_problem(time_limit=20.0)
+    new = DecisionMaker1().replan(problem, VehicleState(0, 2, 50.0, 15.0), [1])
+    assert not new.feasible and new.nodes == (2, 0) and new.served == ()
+
+
+def test_improvement_budget_counts_labels_and_more_never_serves_fewer() -> None:
+    problem, _ = random_instance(4, n_customers=12, bounds="prior", time_limit=80.0)
+    served = []
+    for budget in (0, 2_000, 200_000):
+        plan = DecisionMaker1(Level1Settings(improvement_budget=budget)).plan(problem)
+        served.append(plan.n_served)
+        again = DecisionMaker1(Level1Settings(improvement_budget=budget)).plan(problem)
+        assert again == plan  # a work count, not a clock: the same plan every time
+    # this instance needs moves (the clustering alone serves 9), and more work finds more
+    assert served[0] < served[1] < served[2]
+    route = route_group(problem, list(problem.customers[:6]))
+    assert route.work > 0

@@ -94,20 +94,34 @@ def test_state_plan_status_and_divergence() -> None:
     assert "below SOC_ref" in reasons and "past k_ref" in reasons
 
 
-def test_model_change_triggers_replan() -> None:
+def test_model_change_triggers_replan_only_when_bounds_rise() -> None:
     problem, _ = random_instance(2, n_customers=6, bounds="tight", time_limit=80.0)
     n = problem.n_nodes
     prior_t, prior_e = 3.0 * problem.time, 3.0 * problem.energy
     sa = SituationalAwareness1(n, (np.zeros((n, n)), prior_t), (np.zeros((n, n)), prior_e))
-    plan = DecisionMaker1().plan(problem.with_weights(prior_t, prior_e))
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in (1.0, 1.02):  # two samples on every edge: the bounds drop from the prior
+                sa.add_sample(i, j, k * problem.time[i, j], k * problem.energy[i, j])
+    planned = sa.model()
+    plan = DecisionMaker1().plan(problem, model=planned)
     sa.start_day([VehicleState(i, 0, 100.0, 0.0) for i in range(2)], plan)
-    p = next(p for p in plan.plans if len(p.stops) > 2)
+    p = next(p for p in plan.plans if len(p.stops) > 3)
     legs = list(zip(p.nodes[:-1], p.nodes[1:], strict=True))
-    for i, j in legs[1:]:
-        for k in (1.0, 1.01):  # two tight samples: the bound drops from the prior
-            sa.add_sample(i, j, k * problem.time[i, j], k * problem.energy[i, j])
-    reasons = sa.divergence(p.vehicle, problem).reasons
-    assert any("model change" in r for r in reasons)
+
+    def reasons() -> str:
+        return " ".join(sa.divergence(p.vehicle, problem).reasons)
+
+    # A third sample inside the range narrows the bounds: the plan got safer, no re-plan.
+    for i, j in legs:
+        sa.add_sample(i, j, 1.01 * problem.time[i, j], 1.01 * problem.energy[i, j])
+    assert all(sa.model().energy_hi[leg] < planned.energy_hi[leg] for leg in legs)
+    assert "model change" not in reasons()
+    # Much longer traversals raise them: the rest of the plan is at risk.
+    for i, j in legs:
+        sa.add_sample(i, j, 2.0 * problem.time[i, j], 2.0 * problem.energy[i, j])
+    assert "model change: time bound of the rest rose" in reasons()
+    assert "model change: energy bound of the rest rose" in reasons()
 
 
 @pytest.mark.parametrize(
