@@ -17,7 +17,7 @@ from sim.world import generate_world
 TARGET_S = 60.0
 
 
-def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, int, float]:
+def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, int, int, float]:
     """Level 0 inside the engine, over the whole run.
 
     (pairs, rises): consecutive traversals of the same directed edge by the same vehicle from
@@ -25,14 +25,17 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, in
     (same, same_rises): the subset where Level 0's model α̂ and SOC_ref were unchanged;
     (checked, below): node arrivals whose plan held under the true α (on every edge so far,
     α_true × Level 0's planned path length fitted in the planned energy bound), and how many
-    of them arrived below SOC_ref; (below_alpha, worst): how many of those had a true α above
-    Level 0's α̂ on the edge (Level 0 then plans with too low a rate and can only come close),
-    and the largest shortfall.
+    of them arrived below SOC_ref; (below_alpha, beyond, worst): how many of those had a true
+    α above Level 0's α̂ on the edge (Level 0 then plans with too low a rate and can only come
+    close), how many were short by more than the SOC of the arrival tolerance (α_true ×
+    node_tolerance: a node counts as reached anywhere within it, so path lengths, and arrival
+    SOCs, are defined only up to that), and the largest shortfall.
     """
     dt = cfg.level0.dt
     world = generate_world(cfg.world, cfg.seed)
     last: dict[tuple[int, int, int, int], tuple[float, float, float]] = {}
-    pairs = rises = same = same_rises = checked = below = below_alpha = 0
+    pairs = rises = same = same_rises = checked = below = below_alpha = beyond = 0
+    tol = cfg.level0.node_tolerance
     worst = 0.0
     for day in res.days:
         alpha = world.alpha_for_day(day.day)
@@ -63,12 +66,14 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, in
                     if short > 1e-6:
                         below += 1
                         below_alpha += tr.alpha_true > tr.alpha_hat
+                        beyond += short > tr.alpha_true * tol
                         worst = max(worst, short)
-    return pairs, rises, same, same_rises, checked, below, below_alpha, worst
+    return pairs, rises, same, same_rises, checked, below, below_alpha, beyond, worst
 
 
 def main(days: int = 20) -> None:
     rows = []
+    cfg0 = preset("paper")
     for pe in (0.95, 0.5):
         cfg = preset("paper").with_overrides(p_e=pe, days=days)
         res = run(cfg)
@@ -105,16 +110,20 @@ def main(days: int = 20) -> None:
         "Level 0 inside the engine (same runs): consecutive traversals of one directed edge by "
         "one vehicle from the same predecessor with feasible batch plans (all of them, and those "
         "with α̂ and SOC_ref unchanged), and node arrivals whose plan held under the true α "
-        "(α_true × Level 0's planned path within the planned energy on every edge so far).",
+        "(α_true × Level 0's planned path within the planned energy on every edge so far). "
+        f"A node counts as reached within {cfg0.level0.node_tolerance:g} m of it, so an arrival "
+        "SOC is defined only up to α_true × that distance; the column *beyond tolerance* counts "
+        "the shortfalls larger than that.",
         "",
         "| P_E | repeated traversals | time rose > 1 step | same α̂, SOC_ref | rose > 1 step | "
-        "arrivals checked | below SOC_ref | of which α_true > α̂ | largest shortfall [SOC] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "arrivals checked | below SOC_ref | of which α_true > α̂ | beyond tolerance | "
+        "largest shortfall [SOC] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for pe, _, _, (pairs, rises, same, same_rises, checked, below, b_alpha, worst) in rows:
+    for pe, _, _, (pairs, rises, same, same_rises, checked, below, b_alpha, bey, worst) in rows:
         lines.append(
             f"| {pe:g} | {pairs} | {rises} | {same} | {same_rises} | {checked} | {below} | "
-            f"{b_alpha} | {worst:.3f} |"
+            f"{b_alpha} | {bey} | {worst:.3f} |"
         )
     lines += ["", "Reproduce: `.venv/bin/python -m bench.bench_engine`."]
     write_section("engine", "\n".join(lines))

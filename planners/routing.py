@@ -24,11 +24,24 @@ is feasible for L1 and no worse, so discarding L2 loses no optimum. Pruning uses
 admissible lower bounds only (shortest-path time and energy to the depot, shortest
 energy to a charger or the depot). Hence the search is exact: it returns an optimum
 of the model above (see docs/level1.md).
+
+Sharing. The labels of a served set S (after its moves to chargers) depend on the start
+and on S only, not on the rest of the group: they come from labels of subsets of S, and
+where those subsets stand in their layers' visiting order (which fixes the order of the
+buckets and of the insertions into them, so which of two equal labels is kept) is settled
+within the same sub-lattice, given the order in which S's customers are tried. So the
+search runs set by set: a set's buckets are filled from its predecessors in the order the
+layer-by-layer search visits them (_Served.key), the very insertions it makes. DM1's
+groups are sorted, so the calls of one plan (same problem, same start) share every common
+subset: re-solving a group with a customer more or less builds only the sets holding it.
+A call still counts all the labels of its search in ``Route.work``, shared or not, and
+returns exactly the route of the search without sharing.
 """
 
 from __future__ import annotations
 
 import itertools
+import threading
 import weakref
 from collections import deque
 from collections.abc import Sequence
@@ -61,6 +74,8 @@ class _Graph:
 
     time: list[list[float]]
     energy: list[list[float]]
+    time_to: list[list[float]]  # transposed: time_to[w][v] = time[v][w]
+    energy_to: list[list[float]]
     lb_time_home: list[float]
     lb_energy_home: list[float]
     lb_energy_recharge: list[float]
@@ -86,6 +101,8 @@ def _graph(problem: ProblemData) -> _Graph:
         g = _Graph(
             time=problem.time.tolist(),
             energy=problem.energy.tolist(),
+            time_to=problem.time.T.tolist(),
+            energy_to=problem.energy.T.tolist(),
             lb_time_home=st[:, home].tolist(),
             lb_energy_home=se[:, home].tolist(),
             lb_energy_recharge=se[:, targets].min(axis=1).tolist(),
@@ -131,6 +148,57 @@ def distribute_charge(
     return tuple(out)
 
 
+@dataclass(eq=False)
+class _Served:
+    """The labels of one served set S after its moves to chargers, in visiting order
+    (bucket by bucket), with what the search needs of them.
+
+    A label is [t, E, h, node, parent label, alive, t + f(E), t + E/r]; the last two are
+    the keys of the dominance test, cached because the test runs ~10^5 times per group;
+    ``alive`` is cleared when a later label in the bucket dominates it.
+    """
+
+    labels: list[list]
+    # Where S stands in its layer's visiting order. The layer-by-layer search creates S at
+    # its first candidate: (the key of the set it came from, the index there of the label
+    # it came from, the rank of the customer added) orders the creations lexicographically.
+    key: tuple[int, ...]
+    home: list[list]  # the labels that can close the tour at the depot, in order,
+    home_time: list[float]  # with their tour times
+
+
+_Lattice = dict[int, _Served | None]
+
+# The lattices of the last few (problem, start node, start SOC, start time): served set (bit
+# mask over node ids) → its labels, or None if no label reaches it. Shared by the calls on
+# sorted groups, whose customer order (by id) agrees on every subset. DM1 uses one problem
+# and start per plan; older lattices would only burden memory and the garbage collector.
+# A set is published complete and never changed after, so concurrent calls may share.
+_LATTICES: list[tuple[weakref.ref[ProblemData], tuple[int, float, float], _Lattice]] = []
+_LATTICES_KEPT = 2
+_LATTICE_MAX_SETS = 20_000  # ~10x a plan's; a problem planned again and again starts afresh
+_MISSING = object()
+
+
+_LATTICES_LOCK = threading.Lock()  # the service may plan from several threads at once
+
+
+def _lattice(problem: ProblemData, start: tuple[int, float, float]) -> _Lattice:
+    with _LATTICES_LOCK:
+        _LATTICES[:] = [x for x in _LATTICES if x[0]() is not None]
+        for k, (ref, st, found) in enumerate(_LATTICES):
+            if ref() is problem and st == start:
+                del _LATTICES[k]
+                if len(found) > _LATTICE_MAX_SETS:
+                    break
+                _LATTICES.insert(0, (ref, st, found))
+                return found
+        sets: _Lattice = {}
+        _LATTICES.insert(0, (weakref.ref(problem), start, sets))
+        del _LATTICES[_LATTICES_KEPT:]
+        return sets
+
+
 def route_group(
     problem: ProblemData,
     customers: Sequence[int],
@@ -146,118 +214,162 @@ def route_group(
     """
     g = _graph(problem)
     tw, ew = g.time, g.energy
+    time_to, energy_to = g.time_to, g.energy_to
     lbt, lbe, lbr = g.lb_time_home, g.lb_energy_home, g.lb_energy_recharge
     depot = problem.depot
     s = depot if start_node is None else int(start_node)
     soc0 = problem.battery_capacity if start_soc is None else float(start_soc)
-    rate = problem.charge_rate
-    inv_r = 1.0 / rate
+    inv_r = 1.0 / problem.charge_rate
     full = problem.usable_energy
     b0 = soc0 - problem.reserve_soc
     avail = problem.time_limit - start_time + EPS
-    chargers = [c for c in problem.chargers]
+    chargers = list(problem.chargers)
     cust = [int(c) for c in customers if int(c) != s]
     for c in cust:
         if problem.kinds[c] is not NodeKind.CUSTOMER:
             raise ValueError(f"customers: node {c} is a {problem.kinds[c]}, not a customer")
     if len(set(cust)) != len(cust):
         raise ValueError("customers: duplicates")
-    bits = [(1 << i, c) for i, c in enumerate(cust)]
+    n = len(cust)
     s_is_ch = problem.kinds[s] is NodeKind.CHARGER
-
-    def f(e: float) -> float:
-        return (e - b0) * inv_r if e > b0 else 0.0
-
-    # A label is [t, E, h, node, parent, alive, t + f(E), t + E/r]; the last two are the
-    # keys of the dominance test, cached because the test runs ~10^5 times per group.
-    def insert(bucket: list[list], t: float, e: float, h: float, node: int, par: list) -> bool:
-        ft = t + ((e - b0) * inv_r if e > b0 else 0.0)
-        te = t + e * inv_r
-        for o in bucket:
-            if o[2] >= h and ((o[6] <= ft) if o[1] <= e else (o[7] <= te)):
-                return False
-        new = [t, e, h, node, par, True, ft, te]
-        dead = False
-        for o in bucket:
-            if h >= o[2] and ((ft <= o[6]) if e <= o[1] else (te <= o[7])):
-                o[5] = False
-                dead = True
-        if dead:
-            bucket[:] = [o for o in bucket if o[5]]
-        bucket.append(new)
-        return True
-
-    # Moves out of each node, with the lower bounds of the target folded in.
-    to_cust = {
-        v: [(bit, w, tw[v][w], ew[v][w], lbr[w] - EPS, lbt[w], lbe[w]) for bit, w in bits]
-        for v in [s, *cust, *chargers]
-    }
+    # Customers are tried in the group's order: by id in a sorted group, the same order as
+    # in any other sorted group, so the served sets can be shared (module doc).
+    sets: _Lattice
+    if all(a < b for a, b in itertools.pairwise(cust)):
+        sets = _lattice(problem, (s, soc0, float(start_time)))
+        rank = {c: c for c in cust}
+    else:
+        sets = {}
+        rank = {c: i for i, c in enumerate(cust)}
+    bits = [(1 << c, c) for c in cust]
+    # Moves to chargers, with the lower bounds of the target folded in.
     to_ch = {
-        v: [(c, tw[v][c], ew[v][c], lbt[c], lbe[c]) for c in chargers if c != v]
+        v: tuple((c, tw[v][c], ew[v][c], lbt[c], lbe[c]) for c in chargers if c != v)
         for v in [s, *cust, *chargers]
     }
+    home_t, home_e = time_to[depot], energy_to[depot]  # 0 from the depot (diagonal)
+
+    # f(E) = max(0, E − B0)/r is written out inline below: it runs ~10^5 times per group.
+    def served(labels: list[list], key: tuple[int, ...]) -> _Served:
+        home, home_time = [], []
+        for lab in labels:
+            t, e, h, v, _, _, _, _ = lab
+            he = home_e[v]
+            if he <= h + EPS:
+                x = e + he
+                cost = t + home_t[v] + ((x - b0) * inv_r if x > b0 else 0.0)
+                if cost <= avail:
+                    home.append(lab)
+                    home_time.append(cost)
+        return _Served(labels, key, home, home_time)
+
+    def fill(src: _Served, w: int) -> tuple[int, list[list]]:
+        """Bucket (S + w, w): the labels of ``src`` (served set S) moved on to customer w,
+        inserted in order; and the index of the label that gave its first (-1: empty)."""
+        lr, lt, le = lbr[w] - EPS, lbt[w], lbe[w]
+        tcol, ecol = time_to[w], energy_to[w]
+        bucket: list[list] = []
+        first = -1
+        for k, lab in enumerate(src.labels):
+            t, e, h, v, _, _, _, _ = lab
+            de = ecol[v]
+            h2 = h - de
+            if h2 < lr:
+                continue
+            t2, e2 = t + tcol[v], e + de
+            x = e2 + le
+            if t2 + lt + ((x - b0) * inv_r if x > b0 else 0.0) > avail:
+                continue
+            ft = t2 + ((e2 - b0) * inv_r if e2 > b0 else 0.0)
+            te = t2 + e2 * inv_r
+            if first < 0:
+                first = k
+                bucket.append([t2, e2, h2, w, lab, True, ft, te])
+                continue
+            # Dominance both ways in one pass over the bucket.
+            dead = False
+            for o in bucket:
+                if o[2] >= h2 and ((o[6] <= ft) if o[1] <= e2 else (o[7] <= te)):
+                    if dead:  # a dominator after a victim (floats are not transitive): undo
+                        for q in bucket:
+                            q[5] = True
+                    break
+                if h2 >= o[2] and ((ft <= o[6]) if e2 <= o[1] else (te <= o[7])):
+                    o[5] = False
+                    dead = True
+            else:
+                if dead:
+                    bucket[:] = [o for o in bucket if o[5]]
+                bucket.append([t2, e2, h2, w, lab, True, ft, te])
+        return first, bucket
+
+    def build(mask: int, layer: set[int]) -> _Served | None:
+        """Served set ``mask`` from its predecessors (the sets one customer smaller, all
+        in ``layer``), or None if none of their labels reaches it."""
+        srcs = []
+        for b, w in bits:
+            if mask & b and (mask ^ b) in layer:
+                src = sets[mask ^ b]
+                first, bucket = fill(src, w)
+                if bucket:
+                    srcs.append((src.key, first, rank[w], w, bucket))
+        if not srcs:
+            return None
+        # Each predecessor fills its one bucket here when the search visits it: buckets
+        # in the predecessors' visiting order, and the first of them creates the set.
+        srcs.sort(key=lambda x: x[0])
+        key = (*srcs[0][0], srcs[0][1], srcs[0][2])
+        buckets = {w: bucket for _, _, _, w, bucket in srcs}
+        _close(buckets, to_ch, b0, inv_r, avail, full)
+        return served([lab for labs in buckets.values() for lab in labs], key)
+
+    # Layer by layer in |S|: each set's labels are taken from the lattice or built.
     h0 = full if s_is_ch else b0
-    layers: list[dict[int, dict[int, list[list]]]] = [dict() for _ in range(len(cust) + 1)]
-    best: tuple[int, float, list] | None = None
-    work = 0
+    layers: list[list[int]] = []
     if h0 >= -EPS:
-        layers[0][0] = {s: [[0.0, 0.0, h0, s, None, True, f(0.0), 0.0]]}
-    for p, layer in enumerate(layers):
-        nxt = layers[p + 1] if p + 1 < len(layers) else None
-        for mask, buckets in layer.items():
-            # Close the layer under moves to chargers (they do not change the served set).
-            queue = deque(lab for labs in buckets.values() for lab in labs)
-            while queue:
-                lab = queue.popleft()
-                if not lab[5]:
-                    continue
-                t, e, h = lab[0], lab[1], lab[2]
-                for c, dt, de, lt, le in to_ch[lab[3]]:
-                    if de > h + EPS:
-                        continue
-                    t2, e2 = t + dt, e + de
-                    if t2 + lt + f(e2 + le) > avail:
-                        continue
-                    bucket = buckets.get(c)
-                    if bucket is None:
-                        bucket = buckets[c] = []
-                    if insert(bucket, t2, e2, full, c, lab):
-                        queue.append(bucket[-1])
-            for v, labs in buckets.items():
-                work += len(labs)
-                home_t = tw[v][depot] if v != depot else 0.0
-                home_e = ew[v][depot] if v != depot else 0.0
-                moves = [m for m in to_cust[v] if not mask & m[0]]
-                for lab in labs:
-                    t, e, h = lab[0], lab[1], lab[2]
-                    # Close the tour at the depot.
-                    if home_e <= h + EPS:
-                        cost = t + home_t + f(e + home_e)
-                        if cost <= avail and (
-                            best is None or p > best[0] or (p == best[0] and cost < best[1] - EPS)
-                        ):
-                            best = (p, cost, lab)
-                    if nxt is None:
-                        continue
-                    for bit, w, dt, de, lr, lt, le in moves:
-                        h2 = h - de
-                        if h2 < lr:
-                            continue
-                        t2, e2 = t + dt, e + de
-                        if t2 + lt + f(e2 + le) > avail:
-                            continue
-                        nb = nxt.get(mask | bit)
-                        if nb is None:
-                            nb = nxt[mask | bit] = {}
-                        bucket = nb.get(w)
-                        if bucket is None:
-                            bucket = nb[w] = []
-                        insert(bucket, t2, e2, h2, w, lab)
+        if 0 not in sets:
+            f0 = -b0 * inv_r if b0 < 0.0 else 0.0  # f(0)
+            buckets = {s: [[0.0, 0.0, h0, s, None, True, f0, 0.0]]}
+            _close(buckets, to_ch, b0, inv_r, avail, full)
+            sets[0] = served([lab for labs in buckets.values() for lab in labs], ())
+        layers.append([0])
+    work = 0
+    while layers:
+        layer = layers[-1]
+        work += sum(len(sets[m].labels) for m in layer)  # type: ignore[union-attr]
+        if len(layers) > n:
+            break
+        here = set(layer)
+        nxt = []
+        for m in dict.fromkeys([m | b for m in layer for b, _ in bits if not m & b]):
+            entry = sets.get(m, _MISSING)
+            if entry is _MISSING:
+                entry = sets[m] = build(m, here)
+            if entry is not None:
+                nxt.append(m)
+        if not nxt:
+            break
+        layers.append(nxt)
+    # Best: the deepest layer that can close the tour; in it, the first best label in
+    # visiting order (a later one must beat it by more than EPS).
+    best: list | None = None
+    for layer in reversed(layers):
+        closing = sorted(
+            (x for x in map(sets.__getitem__, layer) if x is not None and x.home),
+            key=lambda x: x.key,
+        )
+        if closing:
+            best_time = 0.0
+            for x in closing:
+                for lab, cost in zip(x.home, x.home_time, strict=True):
+                    if best is None or cost < best_time - EPS:
+                        best, best_time = lab, cost
+            break
     if best is None:
         nodes = (s,) if s == depot else (s, depot)
         return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False, work)
     path: list[int] = []
-    lab: list | None = best[2]
+    lab: list | None = best
     while lab is not None:
         path.append(lab[3])
         lab = lab[4]
@@ -266,8 +378,55 @@ def route_group(
         path.append(depot)
     charge = distribute_charge(problem, path, soc0, charge_policy)
     travel = sum(problem.time[a, b] for a, b in itertools.pairwise(path))
-    served = tuple(v for v in path if problem.kinds[v] is NodeKind.CUSTOMER and v != s)
-    return Route(tuple(path), charge, served, float(travel + sum(charge)), True, work)
+    done = tuple(v for v in path if problem.kinds[v] is NodeKind.CUSTOMER and v != s)
+    return Route(tuple(path), charge, done, float(travel + sum(charge)), True, work)
+
+
+def _close(
+    buckets: dict[int, list[list]],
+    to_ch: dict[int, tuple[tuple[int, float, float, float, float], ...]],
+    b0: float,
+    inv_r: float,
+    avail: float,
+    full: float,
+) -> None:
+    """Close one served set's ``buckets`` under moves to chargers (they do not change the
+    served set): label by label in FIFO order, skipping labels dominated meanwhile.
+    Charger labels all have h = full, so dominance there leaves h out."""
+    queue = deque(itertools.chain.from_iterable(buckets.values()))
+    while queue:
+        lab = queue.popleft()
+        if not lab[5]:
+            continue
+        t, e, h = lab[0], lab[1], lab[2]
+        for c, dt, de, lt, le in to_ch[lab[3]]:
+            if de > h + EPS:
+                continue
+            t2, e2 = t + dt, e + de
+            x = e2 + le
+            if t2 + lt + ((x - b0) * inv_r if x > b0 else 0.0) > avail:
+                continue
+            ft = t2 + ((e2 - b0) * inv_r if e2 > b0 else 0.0)
+            te = t2 + e2 * inv_r
+            bucket = buckets.get(c)
+            if bucket is None:
+                bucket = buckets[c] = []
+            dead = False
+            for o in bucket:
+                if (o[6] <= ft) if o[1] <= e2 else (o[7] <= te):
+                    if dead:  # see fill
+                        for q in bucket:
+                            q[5] = True
+                    break
+                if (ft <= o[6]) if e2 <= o[1] else (te <= o[7]):
+                    o[5] = False
+                    dead = True
+            else:
+                if dead:
+                    bucket[:] = [o for o in bucket if o[5]]
+                new = [t2, e2, full, c, lab, True, ft, te]
+                bucket.append(new)
+                queue.append(new)
 
 
 def unservable_customers(problem: ProblemData) -> tuple[int, ...]:

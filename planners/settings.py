@@ -52,11 +52,12 @@ class Level1Settings(BaseModel):
         3, ge=1, description="Number of clustering seeds (farthest-first rotations) tried by DM1."
     )
     improvement_budget: int = Field(
-        20_000,
+        100_000,
         ge=0,
         description="Work budget of DM1's relocate/swap improvement of the clustering: the "
         "labels its exact group re-solves may expand in total (Route.work; a re-solve of a "
         "group seen before is free). The improvement stops when a pass finds nothing better "
-        "or the budget is spent. A count, not a wall-clock time, so plans are deterministic; "
-        "one label costs ~8 µs here, so the default bounds the improvement near 0.2 s.",
+        "or the budget is spent. A count, not a wall-clock time, so plans are deterministic. "
+        "The default costs ~0.15 s on the paper preset's day-1 plan and ~0.3 s on later "
+        "days (docs/level1.md).",
     )
