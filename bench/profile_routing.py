@@ -1,7 +1,7 @@
 """Speed of the exact per-group router (``planners.routing.route_group``) on real DM1 calls.
 
 Run: .venv/bin/python -m bench.profile_routing [--against REV] [--rounds 3] [--calls PATH]
-     [--cold] [--profile]
+     [--cold] [--profile] [--write]
 
 1. Records the ``route_group`` calls DM1 makes in the Level-1-only surrogate of the paper
    run (bench/calibrate_surrogate.py, ``paper`` preset, 20 days) for (seed, p_e) = (0, 0.95),
@@ -40,6 +40,7 @@ from typing import Any
 
 import planners.dm1 as dm1
 import planners.routing as routing
+from bench._report import machine_line, write_section
 from planners.routing import Route
 
 DEFAULT_REV = "f6eab20"
@@ -153,6 +154,9 @@ def main() -> None:
     ap.add_argument("--calls", type=Path, help="pickle of recorded calls (made if missing)")
     ap.add_argument("--cold", action="store_true", help="no sharing between calls")
     ap.add_argument("--profile", action="store_true", help="cProfile the new router too")
+    ap.add_argument(
+        "--write", action="store_true", help="write the figures to docs/benchmarks.md (routing)"
+    )
     args = ap.parse_args()
 
     ref = reference_module(args.against)
@@ -176,6 +180,21 @@ def main() -> None:
     print(f"reference ({args.against}): {t_old:.3f} s   {1e3 * t_old / len(calls):.2f} ms/call")
     print(f"working tree:       {t_new:.3f} s   {1e3 * t_new / len(calls):.2f} ms/call")
     print(f"ratio old/new: {t_old / t_new:.2f}x  ({mode}; per call the best of {args.rounds})")
+    if args.write:
+        desc = (
+            f"{len(calls)} `route_group` calls recorded from DM1 in the Level-1 surrogate of the "
+            f"paper run (groups of {sizes[0]}–{sizes[-1]} customers), replayed in DM1's order "
+            f"through the reference (`{args.against}`) and the working tree, alternately call "
+            f"by call in one process; per call the best of {args.rounds} rounds. Routes "
+            f"identical on every call; `work` (labels expanded) identical: {work_same}."
+        )
+        rows = [f"| {mode} | {t_old:.2f} | {t_new:.2f} | {t_old / t_new:.2f}× |"]
+        write_section("routing", "\n".join([
+            "## Exact router (planners/routing.py)", "", machine_line(), "", desc, "",
+            "| mode | reference [s] | working tree [s] | ratio |", "|---|---|---|---|", *rows,
+            "", "Reproduce: `.venv/bin/python -m bench.profile_routing --write` (`--cold`: "
+            "lone calls, nothing shared).",
+        ]))  # fmt: skip
 
     if args.profile:
         fresh()
