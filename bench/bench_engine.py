@@ -73,7 +73,6 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, in
 
 def main(days: int = 20) -> None:
     rows = []
-    cfg0 = preset("paper")
     for pe in (0.95, 0.5):
         cfg = preset("paper").with_overrides(p_e=pe, days=days)
         res = run(cfg)
@@ -111,7 +110,7 @@ def main(days: int = 20) -> None:
         "one vehicle from the same predecessor with feasible batch plans (all of them, and those "
         "with α̂ and SOC_ref unchanged), and node arrivals whose plan held under the true α "
         "(α_true × Level 0's planned path within the planned energy on every edge so far). "
-        f"A node counts as reached within {cfg0.level0.node_tolerance:g} m of it, so an arrival "
+        f"A node counts as reached within {cfg.level0.node_tolerance:g} m of it, so an arrival "
         "SOC is defined only up to α_true × that distance; the column *beyond tolerance* counts "
         "the shortfalls larger than that.",
         "",

@@ -101,31 +101,32 @@ class DecisionMaker1:
         there, and the best route on from it: heading home directly with too little charge
         would make running out of charge certain.
         """
-        node, depot, reserve = state.node, prob.depot, prob.reserve_soc
+        node, depot = state.node, prob.depot
         home = (node,) if node == depot else (node, depot)
-        if state.soc - float(prob.energy[node, depot]) >= reserve - 1e-9:
-            return Route(home, (0.0,) * len(home), (), float("inf"), False)
+
+        def go_home(charge: float = 0.0) -> Route:
+            return Route(home, (charge,) + (0.0,) * (len(home) - 1), (), float("inf"), False)
+
+        if not prob.chargers or state.soc - float(prob.energy[node, depot]) >= (
+            prob.reserve_soc - 1e-9
+        ):
+            return go_home()
         if node in prob.chargers:  # the router already tried every charge here: fill up, go
-            fill = (prob.battery_capacity - state.soc) / prob.charge_rate
-            return Route(home, (fill, 0.0), (), float("inf"), False)
-        if not prob.chargers:
-            return Route(home, (0.0,) * len(home), (), float("inf"), False)
+            return go_home((prob.battery_capacity - state.soc) / prob.charge_rate)
         c = min(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
         arrival = state.soc - float(prob.energy[node, c])
         charge = (prob.battery_capacity - arrival) / prob.charge_rate
-        t_c = state.time + float(prob.time[node, c]) + charge
         on = route_group(
             prob,
             todo,
             start_node=c,
             start_soc=prob.battery_capacity,
-            start_time=t_c,
+            start_time=state.time + float(prob.time[node, c]) + charge,
             charge_policy=self.settings.charge_policy,
         )
-        nodes = (node, *on.nodes)
         charges = (0.0, charge + on.charge_times[0], *on.charge_times[1:])
-        tour = t_c - state.time + (on.tour_time if on.feasible else float(prob.time[c, depot]))
-        return Route(nodes, charges, on.served if on.feasible else (), tour, False)
+        served = on.served if on.feasible else ()
+        return Route((node, *on.nodes), charges, served, float("inf"), False)
 
     def plan(
         self,
@@ -148,26 +149,25 @@ class DecisionMaker1:
         groups = cluster_customers(prob, todo, m, self.settings.clustering_restarts)
         cache: dict[tuple[int, frozenset[int]], Route] = {}
 
-        def solve(i: int, group: Sequence[int]) -> Route:
+        def solve(i: int, group: Sequence[int]) -> tuple[Route, int]:
+            """Vehicle i's exact route over ``group`` and the labels this call expanded
+            (0 when the group was solved before)."""
             key = (i, frozenset(group))
-            if key not in cache:
-                st = states[i]
-                cache[key] = route_group(
-                    prob,
-                    sorted(group),
-                    start_node=st.node,
-                    start_soc=st.soc,
-                    start_time=st.time,
-                    charge_policy=self.settings.charge_policy,
-                )
-            return cache[key]
+            if key in cache:
+                return cache[key], 0
+            st = states[i]
+            route = cache[key] = route_group(
+                prob,
+                sorted(group),
+                start_node=st.node,
+                start_soc=st.soc,
+                start_time=st.time,
+                charge_policy=self.settings.charge_policy,
+            )
+            return route, route.work
 
-        routes = [solve(i, g) for i, g in enumerate(groups)]
-
-        def cached(i: int, group: Sequence[int]) -> bool:
-            return (i, frozenset(group)) in cache
-
-        groups, routes = self._improve(prob, groups, routes, solve, cached)
+        routes = [solve(i, g)[0] for i, g in enumerate(groups)]
+        groups, routes = self._improve(prob, groups, routes, solve)
         plans = tuple(
             self._vehicle_plan(prob, i, r, states[i].soc, states[i].time)
             for i, r in enumerate(routes)
@@ -186,7 +186,6 @@ class DecisionMaker1:
         groups: list[list[int]],
         routes: list[Route],
         solve,
-        cached,
     ) -> tuple[list[list[int]], list[Route]]:
         """Relocate / swap improvement with exact re-solves, first improvement, budgeted."""
         budget = self.settings.improvement_budget
@@ -230,18 +229,16 @@ class DecisionMaker1:
                     pairs.append((gain, a, u, w, b))
             pairs.sort()
             for _, a, u, w, b in [*moves, *((g, a, (u, w), None, b) for g, a, u, w, b in pairs)]:
+                if budget <= 0:
+                    break
                 us = u if isinstance(u, tuple) else (u,)
                 ga = [x for x in groups[a] if x not in us] + ([w] if w is not None else [])
                 gb = [x for x in groups[b] if x != w] + list(us)
                 # A customer a's route leaves out is dropped from a at no cost.
                 keep_a = w is None and not set(us) & set(routes[a].served)
-                if budget <= 0:
-                    break
-                # Only new exact solves spend budget: a group seen before is a cache hit.
-                fresh_a, fresh_b = not keep_a and not cached(a, ga), not cached(b, gb)
-                ra = routes[a] if keep_a else solve(a, ga)
-                rb = solve(b, gb)
-                budget -= (ra.work if fresh_a else 0) + (rb.work if fresh_b else 0)
+                ra, work_a = (routes[a], 0) if keep_a else solve(a, ga)
+                rb, work_b = solve(b, gb)
+                budget -= work_a + work_b  # only new exact solves spend budget
                 trial = list(routes)
                 trial[a], trial[b] = ra, rb
                 if value(trial) > (cur[0], cur[1] + 1e-9):

@@ -125,7 +125,7 @@ def test_replan_late_but_within_charge_goes_straight_home() -> None:
     assert not new.feasible and new.nodes == (2, 0) and new.served == ()
 
 
-def test_improvement_budget_counts_labels_and_more_never_serves_fewer() -> None:
+def test_improvement_budget_counts_labels_and_more_work_serves_more() -> None:
     problem, _ = random_instance(4, n_customers=12, bounds="prior", time_limit=80.0)
     served = []
     for budget in (0, 2_000, 200_000):
