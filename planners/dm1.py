@@ -19,9 +19,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from planners.clustering import cluster_customers, dissimilarity
-from planners.problem import ProblemData
+from planners.problem import NodeKind, ProblemData
 from planners.route_eval import evaluate_plan
-from planners.routing import Route, route_group, unservable_customers
+from planners.routing import Route, distribute_charge, route_group, unservable_customers
 from planners.settings import Level1Settings
 from planners.signals import EdgeBounds, FleetPlan, Stop, VehiclePlan, VehicleState
 
@@ -72,12 +72,14 @@ class DecisionMaker1:
         state: VehicleState,
         customers: Sequence[int],
         model: EdgeBounds | None = None,
+        plan_rest: Sequence[int] = (),
     ) -> VehiclePlan:
         """Re-plan one vehicle from its current node, SOC and time over ``customers``.
 
-        ``customers`` are the vehicle's customers not yet served. If no route brings
-        the vehicle home feasibly, the plan is the rescue route of :meth:`_rescue`,
-        ``feasible=False``.
+        ``customers`` are the vehicle's customers not yet served; ``plan_rest`` the nodes
+        the plan in force still visits, from ``state.node`` to the depot (empty if none).
+        If no route brings the vehicle home feasibly, the plan is the rescue route of
+        :meth:`_rescue`, ``feasible=False``.
         """
         prob = self.planning_problem(problem, model)
         todo = [c for c in customers if c != state.node]
@@ -90,16 +92,25 @@ class DecisionMaker1:
             charge_policy=self.settings.charge_policy,
         )
         if not route.feasible:
-            route = self._rescue(prob, state, todo)
+            route = self._rescue(prob, state, todo, plan_rest)
         return self._vehicle_plan(prob, state.vehicle, route, state.soc, state.time)
 
-    def _rescue(self, prob: ProblemData, state: VehicleState, todo: Sequence[int]) -> Route:
+    def _rescue(
+        self,
+        prob: ProblemData,
+        state: VehicleState,
+        todo: Sequence[int],
+        plan_rest: Sequence[int] = (),
+    ) -> Route:
         """The least bad route when none is feasible under the bounds (``feasible=False``).
 
         If the depot is within the SOC, the direct way home (the vehicle will be late, not
-        stranded). Otherwise the charger the bounds say is cheapest to reach, a full charge
-        there, and the best route on from it: heading home directly with too little charge
-        would make running out of charge certain.
+        stranded); at a charger, a full charge and home. Otherwise every way out falls
+        short of energy under the upper bounds, and the rescue takes the one that falls
+        short the least (the highest lowest SOC along it): each charger with a full charge
+        there and the best route on, the direct way home, and the rest of the plan in
+        force. The last is what the vehicle would have done without the re-plan, so a
+        re-plan never trades it for a way out the bounds rate worse.
         """
         node, depot = state.node, prob.depot
         home = (node,) if node == depot else (node, depot)
@@ -113,15 +124,35 @@ class DecisionMaker1:
             return go_home()
         if node in prob.chargers:  # the router already tried every charge here: fill up, go
             return go_home((prob.battery_capacity - state.soc) / prob.charge_rate)
-        c = min(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
-        arrival = state.soc - float(prob.energy[node, c])
+        ways = [
+            self._via_charger(prob, state, todo, c)
+            for c in sorted(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
+        ]
+        rest = tuple(plan_rest)
+        if len(rest) > 1 and rest[0] == node and rest[-1] == depot:
+            charges = distribute_charge(prob, rest, state.soc, self.settings.charge_policy)
+            served = tuple(v for v in rest[1:] if prob.kinds[v] is NodeKind.CUSTOMER)
+            ways.append(Route(rest, charges, served, float("inf"), False))
+        ways.append(go_home())
+
+        def lowest_soc(route: Route) -> float:
+            return min(s.soc_ref for s in _stops(prob, route, state.soc, state.time))
+
+        return max(ways, key=lowest_soc)  # the first of equals: chargers, cheapest first
+
+    def _via_charger(
+        self, prob: ProblemData, state: VehicleState, todo: Sequence[int], charger: int
+    ) -> Route:
+        """To ``charger``, a full charge there, then the best route on over ``todo``."""
+        node = state.node
+        arrival = state.soc - float(prob.energy[node, charger])
         charge = (prob.battery_capacity - arrival) / prob.charge_rate
         on = route_group(
             prob,
             todo,
-            start_node=c,
+            start_node=charger,
             start_soc=prob.battery_capacity,
-            start_time=state.time + float(prob.time[node, c]) + charge,
+            start_time=state.time + float(prob.time[node, charger]) + charge,
             charge_policy=self.settings.charge_policy,
         )
         charges = (0.0, charge + on.charge_times[0], *on.charge_times[1:])

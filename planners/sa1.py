@@ -144,6 +144,19 @@ class SituationalAwareness1:
                 self._progress[obs.vehicle] = k + 1
         return state
 
+    def plan_rest(self, vehicle: int) -> tuple[int, ...]:
+        """The nodes π1,i still has to visit, from the vehicle's node to the depot.
+
+        Empty when the vehicle has no plan or is not where its plan expects it.
+        """
+        plan = self._plans.get(vehicle)
+        if plan is None:
+            return ()
+        k = self._progress[vehicle]
+        if plan.stops[k].node != self.state(vehicle).node:
+            return ()
+        return tuple(s.node for s in plan.stops[k:])
+
     def state(self, vehicle: int) -> VehicleState:
         """x̂1,i: the latest state of the vehicle."""
         return self._states[vehicle][-1]

@@ -87,7 +87,9 @@ class Engine:
         if div.replan and self.config.replan == "on_divergence":
             state = VehicleState(vehicle, obs.to_node, obs.arrival_soc, obs.arrival_time)
             t1 = time.perf_counter()
-            plan = self.dm1.replan(self.problem, state, remaining, self.sa1.model())
+            plan = self.dm1.replan(
+                self.problem, state, remaining, self.sa1.model(), self.sa1.plan_rest(vehicle)
+            )
             self._planning_s += time.perf_counter() - t1
             self.sa1.set_plan(plan)
         self.timers["level1"] += time.perf_counter() - t0

@@ -125,6 +125,26 @@ def test_replan_late_but_within_charge_goes_straight_home() -> None:
     assert not new.feasible and new.nodes == (2, 0) and new.served == ()
 
 
+def test_rescue_keeps_the_plan_in_force_when_it_falls_short_the_least() -> None:
+    # Depot 0, customers 1 and 2, charger 3. At customer 1 with SOC 20 nothing is feasible
+    # under the bounds: home is 25, the charger 23, the planned rest 1 → 2 → 0 is 10 + 11.
+    kinds = ("depot", "customer", "customer", "charger")
+    energy = {(0, 1): 25, (0, 2): 11, (0, 3): 40, (1, 2): 10, (1, 3): 23, (2, 3): 30}
+    problem = ProblemData.from_edges(kinds, {ij: (e / 2.0, float(e)) for ij, e in energy.items()})
+    state = VehicleState(0, 1, 20.0, 0.0)
+    dm1 = DecisionMaker1()
+    kept = dm1.replan(problem, state, [2], plan_rest=(1, 2, 0))
+    assert not kept.feasible
+    assert kept.nodes == (1, 2, 0) and kept.served == (2,)
+    assert min(s.soc_ref for s in kept.stops) == pytest.approx(-1.0)
+    # without the plan in force the rescue is the charger (short by 3), never home (by 5)
+    alone = dm1.replan(problem, state, [2])
+    assert alone.nodes[:2] == (1, 3) and alone.stops[1].soc_ref == pytest.approx(-3.0)
+    # a plan in force that falls shorter than the charger is not kept
+    worse = dm1.replan(problem, VehicleState(0, 1, 20.0, 0.0), [2], plan_rest=(1, 0))
+    assert worse.nodes[:2] == (1, 3)
+
+
 def test_improvement_budget_counts_labels_and_more_work_serves_more() -> None:
     problem, _ = random_instance(4, n_customers=12, bounds="prior", time_limit=80.0)
     served = []

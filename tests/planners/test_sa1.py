@@ -82,6 +82,7 @@ def test_state_plan_status_and_divergence() -> None:
     e_ab, t_ab = problem.energy[a.node, b.node], problem.time[a.node, b.node]
     sa.observe(EdgeObservation(0, a.node, b.node, t_ab, e_ab, b.soc_ref, b.k_ref))
     assert sa.state(0) == VehicleState(0, b.node, b.soc_ref, b.k_ref)
+    assert sa.plan_rest(0) == p0.nodes[1:]
     st = sa.plan_status(0, problem)
     assert [s.node for s in st.forecast] == list(p0.nodes[2:])
     assert st.forecast_feasible and len(st.past) == 2
@@ -92,6 +93,12 @@ def test_state_plan_status_and_divergence() -> None:
     sa.observe(EdgeObservation(0, b.node, c.node, 60.0, 30.0, c.soc_ref - 20.0, c.k_ref + 60.0))
     reasons = " ".join(sa.divergence(0, problem).reasons)
     assert "below SOC_ref" in reasons and "past k_ref" in reasons
+    assert sa.plan_rest(0) == p0.nodes[2:]
+    # off plan (at a node the plan does not expect next): no rest to keep
+    off = next(v for v in range(n) if v not in p0.nodes[2:4])
+    sa.observe(EdgeObservation(0, c.node, off, 5.0, 5.0, 10.0, c.k_ref + 70.0))
+    assert sa.plan_rest(0) == ()
+    assert sa.plan_rest(1) == plan.plans[1].nodes
 
 
 def test_model_change_triggers_replan_only_when_bounds_rise() -> None:
