@@ -3,12 +3,7 @@
 Per seed, three 20-day runs of the `paper` preset: P_E = 0.95 and 0.5 with `never`
 re-planning (the paper's setting) and P_E = 0.5 with `on_divergence`; a fourth run, P_E 0.5
 `never` with the other charging rule ('plan_time'), shows what that choice does. Checks:
-  d1     day-1 customers per vehicle about six (within 6 ± 1.5)
-  rise   P_E 0.95: customers planned on the last 5 days (mean) above day 1
-  safe   P_E 0.95: no vehicle out of charge in 20 days
-  fast   P_E 0.5 rises faster at first: Σ planned over days 2–7 above P_E 0.95's
-  fail   P_E 0.5: a plan fails (vehicle out of charge) within the first 14 days
-  ondiv  P_E 0.5: on_divergence has fewer out-of-charge vehicle-days than never
+d1, rise, safe, fast, fail, ondiv of :mod:`sim.findings` (the one home of the criteria).
 Run: .venv/bin/python -m bench.bench_paper [n_seeds] [jobs]  (writes section `paper`)
 """
 
@@ -19,9 +14,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 from bench._report import machine_line, write_section
 from sim.engine import run
+from sim.findings import CHECKS, RunOutline, paper_findings
 from sim.presets import preset
-
-CHECKS = ("d1", "rise", "safe", "fast", "fail", "ondiv")
 
 
 def _summary(pe: float, replan: str, seed: int, charging: str = "plan_soc") -> dict:
@@ -30,8 +24,8 @@ def _summary(pe: float, replan: str, seed: int, charging: str = "plan_soc") -> d
     )
     r = run(cfg)
     return {
+        "outline": RunOutline.of(r),
         "planned": r.planned_per_day(),
-        "served": r.served_per_day(),
         "d1": [v.customers_planned for v in r.days[0].vehicles],
         "strands": [d.stranded for d in r.days],
         "late": [sum(v.late for v in d.vehicles) for d in r.days],
@@ -40,20 +34,10 @@ def _summary(pe: float, replan: str, seed: int, charging: str = "plan_soc") -> d
 
 
 def evaluate(seed: int, a: dict, b: dict, c: dict) -> dict:
-    first_fail = next((i + 1 for i, s in enumerate(b["strands"]) if s), None)
-    return {
-        "seed": seed,
-        "d1": sum(abs(x - 6) <= 1.5 for x in a["d1"]) == len(a["d1"]),
-        "rise": sum(a["planned"][-5:]) / 5 > a["planned"][0],
-        "safe": not any(a["strands"]),
-        "fast": sum(b["planned"][1:7]) > sum(a["planned"][1:7]),
-        "fail": first_fail is not None and first_fail <= 14,
-        "ondiv": sum(c["strands"]) < sum(b["strands"]),
-        "first_fail": first_fail,
-        "a": a,
-        "b": b,
-        "c": c,
-    }
+    """The checks of :mod:`sim.findings` for one seed, with the runs' summaries."""
+    f = paper_findings(a["outline"], b["outline"], c["outline"])
+    return {"seed": seed, **f.passed, "first_fail": b["outline"].first_strand,
+            "a": a, "b": b, "c": c}  # fmt: skip
 
 
 def main(n_seeds: int = 10, jobs: int = 2) -> None:

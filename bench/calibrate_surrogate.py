@@ -17,12 +17,12 @@ import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from bench.bench_paper import CHECKS, evaluate
 from planners.charging import charge_at
 from planners.dm1 import DecisionMaker1
 from planners.sa1 import SituationalAwareness1
 from planners.settings import Level1Settings
 from sim.engine import planning_problem
+from sim.findings import CHECKS, RunOutline, paper_findings
 from sim.world import WorldConfig, generate_world
 
 A_MAX, DELTA_MAX = 5.0, math.pi / 2
@@ -75,8 +75,8 @@ def _summary(args: tuple[dict, int, float]) -> dict:
     days = simulate(WorldConfig.model_validate(overrides), seed, p_e)
     return {
         "planned": [sum(d["planned"]) for d in days],
-        "d1": days[0]["planned"],
-        "strands": [d["strand"] for d in days],
+        "day1": days[0]["planned"],
+        "strands": [int(d["strand"]) for d in days],
     }
 
 
@@ -92,13 +92,13 @@ def main() -> None:
     checks = [c for c in CHECKS if c != "ondiv"]  # on_divergence is not modelled here
     passed = dict.fromkeys(checks, 0)
     for s in range(seeds):
-        a, b = outs[2 * s], outs[2 * s + 1]
-        e = evaluate(s, a, b, b)
+        a, b = (RunOutline(**o) for o in outs[2 * s : 2 * s + 2])
+        e = paper_findings(a, b).passed
         for c in checks:
             passed[c] += bool(e[c])
         marks = " ".join(f"{c}{'+' if e[c] else '-'}" for c in checks)
-        print(f"seed {s}: 0.95 {a['planned']}  0.5 {b['planned']} first strand "
-              f"{e['first_fail']}  {marks}")  # fmt: skip
+        print(f"seed {s}: 0.95 {list(a.planned)}  0.5 {list(b.planned)} first strand "
+              f"{b.first_strand}  {marks}")  # fmt: skip
     print(f"{overrides}: seeds passing " + ", ".join(f"{c} {passed[c]}/{seeds}" for c in checks))
 
 

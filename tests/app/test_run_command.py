@@ -60,3 +60,7 @@ def test_reproduce_runs_both_rates_on_one_world(tmp_path) -> None:
     assert (a["config"]["p_e"], b["config"]["p_e"]) == (0.95, 0.5)
     assert a["world"] == b["world"]  # the same world
     assert (out / "reproduce_pe.png").stat().st_size > 1000
+    findings = json.loads((out / "findings.json").read_text())
+    assert set(findings["passed"]) == {"d1", "rise", "safe", "fast", "fail", "ondiv"}
+    assert findings["passed"]["rise"] is None  # one day cannot show a rise
+    assert "the paper's findings on this world (seed 0, 1 day)" in r.output

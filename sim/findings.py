@@ -1,0 +1,119 @@
+"""The paper's findings (Sec. VI) as checks on the runs of one world: the one home of the criteria.
+
+The paper reports, on its world (Sec. VI, Fig. 3 and 4): each vehicle serves six customers
+on day 1; with P_E = 0.95 the number served rises over 20 days and no plan fails; with
+P_E = 0.5 it "initially increases very quickly" and a plan fails on day 8. Our re-planning
+mode adds one: re-planning on divergence at P_E = 0.5 strands fewer vehicles than planning
+once a day. As checks (the thresholds are ours where the paper gives a picture, not a number):
+
+- ``d1``: every vehicle's day-1 plan serves 6 ± 1.5 customers;
+- ``rise`` (P_E 0.95): the mean customers planned over the last 5 days exceed day 1's;
+- ``safe`` (P_E 0.95): no vehicle runs out of charge;
+- ``fast`` (P_E 0.5): Σ customers planned over days 2–7 exceed P_E 0.95's (day 2 is the
+  first that can learn, eq. (pe) needs two samples; day 7 the paper's "first seven days");
+- ``fail`` (P_E 0.5): a vehicle runs out of charge within the first 14 days ("two weeks");
+- ``ondiv`` (P_E 0.5): fewer out-of-charge vehicle-days with ``on_divergence`` than ``never``.
+
+A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7) or that
+needs a run not given (``ondiv``) is ``None``, not a pass or a fail.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from sim.results import RunResult
+
+DAY1_CUSTOMERS, DAY1_TOLERANCE = 6.0, 1.5
+RISE_WINDOW = 5  # last days averaged for `rise`
+FAST_DAYS = (2, 7)  # days summed for `fast`, inclusive
+FAIL_BY = 14  # `fail`: out of charge on or before this day
+
+CHECKS: dict[str, str] = {
+    "d1": "day-1 customers per vehicle about six (6 ± 1.5)",
+    "rise": "P_E 0.95: customers planned rise (last 5 days' mean above day 1)",
+    "safe": "P_E 0.95: no vehicle runs out of charge",
+    "fast": "P_E 0.5 rises faster at first (Σ planned on days 2–7 above P_E 0.95's)",
+    "fail": "P_E 0.5: a plan fails (out of charge) within the first 14 days",
+    "ondiv": "P_E 0.5: on_divergence strands fewer vehicle-days than never",
+}
+
+
+@dataclass(frozen=True)
+class RunOutline:
+    """What the checks read from one run (plain lists: cheap to send between processes)."""
+
+    planned: Sequence[int]  # customers planned per day (fleet)
+    day1: Sequence[int]  # customers planned per vehicle on day 1
+    strands: Sequence[int]  # vehicles out of charge per day
+
+    @classmethod
+    def of(cls, result: RunResult) -> RunOutline:
+        return cls(
+            planned=result.planned_per_day(),
+            day1=[v.customers_planned for v in result.days[0].vehicles],
+            strands=[d.stranded for d in result.days],
+        )
+
+    @property
+    def first_strand(self) -> int | None:
+        """The first day (from 1) a vehicle ran out of charge, None if none did."""
+        return next((i + 1 for i, s in enumerate(self.strands) if s), None)
+
+
+@dataclass(frozen=True)
+class Findings:
+    """Per check: passed (True / False, None = undecided) and what was measured."""
+
+    passed: dict[str, bool | None]
+    measured: dict[str, str]
+
+    def lines(self) -> list[str]:
+        """One line per check: ✓ / ✗ / – , the check, what was measured."""
+        mark = {True: "✓", False: "✗", None: "–"}
+        return [f"{mark[self.passed[k]]} {k:<5} {CHECKS[k]}: {self.measured[k]}" for k in CHECKS]
+
+
+def paper_findings(
+    pe095: RunOutline, pe05: RunOutline, on_divergence: RunOutline | None = None
+) -> Findings:
+    """The checks of this module on one world: P_E 0.95 and 0.5 planned once a day (`never`),
+    and optionally P_E 0.5 with `on_divergence`."""
+    a, b = pe095, pe05
+    passed: dict[str, bool | None] = {}
+    measured: dict[str, str] = {}
+
+    passed["d1"] = all(abs(x - DAY1_CUSTOMERS) <= DAY1_TOLERANCE for x in a.day1)
+    measured["d1"] = "/".join(map(str, a.day1))
+
+    n = len(a.planned)
+    if n > RISE_WINDOW:
+        late = sum(a.planned[-RISE_WINDOW:]) / RISE_WINDOW
+        passed["rise"] = late > a.planned[0]
+        measured["rise"] = f"day 1 {a.planned[0]}, last {RISE_WINDOW} days {late:.1f}"
+    else:
+        passed["rise"], measured["rise"] = None, f"needs more than {RISE_WINDOW} days, ran {n}"
+
+    passed["safe"] = not any(a.strands)
+    measured["safe"] = f"{sum(a.strands)} vehicle-days out of charge in {n} days"
+
+    lo, hi = FAST_DAYS
+    if min(len(a.planned), len(b.planned)) >= hi:
+        fa, fb = sum(a.planned[lo - 1 : hi]), sum(b.planned[lo - 1 : hi])
+        passed["fast"] = fb > fa
+        measured["fast"] = f"days {lo}–{hi}: {fb} at P_E 0.5, {fa} at 0.95"
+    else:
+        passed["fast"], measured["fast"] = None, f"needs {hi} days, ran {len(b.planned)}"
+
+    first = b.first_strand
+    passed["fail"] = first is not None and first <= FAIL_BY
+    measured["fail"] = f"first on day {first}" if first else f"none in {len(b.strands)} days"
+
+    if on_divergence is None:
+        passed["ondiv"], measured["ondiv"] = None, "no on_divergence run"
+    else:
+        nd, nv = sum(on_divergence.strands), sum(b.strands)
+        passed["ondiv"] = nd < nv
+        measured["ondiv"] = f"{nd} with on_divergence, {nv} with never"
+    return Findings(passed, measured)

@@ -1,0 +1,44 @@
+"""The paper's findings as checks: each criterion decides on the numbers it names."""
+
+from __future__ import annotations
+
+from sim.findings import CHECKS, RunOutline, paper_findings
+
+
+def _run(planned: list[int], day1: list[int] | None = None, strand_days: tuple = ()) -> RunOutline:
+    strands = [int(d + 1 in strand_days) for d in range(len(planned))]
+    return RunOutline(planned, day1 or [6, 6], strands)
+
+
+def test_the_papers_story_passes_every_check() -> None:
+    a = _run([12, 12, 13, 13, 14, 14, 15, 15, 16, 16] + [16] * 10)  # 0.95: slow, safe
+    b = _run([12, 12, 15, 16, 17, 17, 17] + [17] * 13, strand_days=(8,))  # 0.5: fast, fails
+    c = _run(list(b.planned))  # on_divergence: no strand
+    f = paper_findings(a, b, c)
+    assert f.passed == dict.fromkeys(CHECKS, True)
+    assert f.measured["fail"] == "first on day 8"
+    assert [line.split()[:2] for line in f.lines()] == [["✓", k] for k in CHECKS]
+
+
+def test_each_check_fails_on_its_own_numbers() -> None:
+    a = _run([12] * 20, day1=[8, 6], strand_days=(3,))
+    b = _run([12] * 20, strand_days=(15,))
+    c = _run([12] * 20, strand_days=(15,))
+    f = paper_findings(a, b, c)
+    assert f.passed == {"d1": False, "rise": False, "safe": False, "fast": False,
+                        "fail": False, "ondiv": False}  # fmt: skip
+    # the edges of each threshold
+    assert paper_findings(_run([12] * 20, day1=[7, 5]), b).passed["d1"]  # within 6 ± 1.5
+    assert paper_findings(_run([12] * 19 + [20]), b).passed["rise"]  # mean 13.6 > 12
+    assert paper_findings(a, _run([12] * 20, strand_days=(14,))).passed["fail"]
+    tie = [12, 12, 13, 13, 13, 13, 13] + [13] * 13
+    assert not paper_findings(_run(tie), _run(tie)).passed["fast"]  # equal is not faster
+
+
+def test_undecidable_checks_are_none_not_a_pass() -> None:
+    short = _run([4, 4, 5])
+    f = paper_findings(short, short)
+    assert f.passed["rise"] is None and f.passed["fast"] is None
+    assert f.passed["ondiv"] is None and f.measured["ondiv"] == "no on_divergence run"
+    assert f.passed["fail"] is False and f.measured["fail"] == "none in 3 days"
+    assert f.lines()[1].startswith("– rise")
