@@ -30,6 +30,8 @@ RISE_WINDOW = 5  # last days averaged for `rise`
 FAST_DAYS = (2, 7)  # days summed for `fast`, inclusive
 FAIL_BY = 14  # `fail`: out of charge on or before this day
 
+MARKS = {True: "✓", False: "✗", None: "–"}  # passed, failed, undecided
+
 CHECKS: dict[str, str] = {
     "d1": "day-1 customers per vehicle about six (6 ± 1.5)",
     "rise": "P_E 0.95: customers planned rise (last 5 days' mean above day 1)",

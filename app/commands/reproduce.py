@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs
-from sim.findings import RunOutline, paper_findings
+from sim.config import RunConfig
+from sim.findings import CHECKS, MARKS, RunOutline, paper_findings
 from sim.results import RunResult, to_dict
 
 
@@ -23,9 +26,89 @@ def summary(label: str, r: RunResult) -> str:
     )
 
 
+RUNS = {  # label: (P_E, re-planning mode, output sub-directory)
+    "P_E = 0.95": (0.95, "never", "pe095"),
+    "P_E = 0.5": (0.5, "never", "pe05"),
+    "P_E = 0.5, on_divergence": (0.5, "on_divergence", "pe05_on_divergence"),
+}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,7"`` or a mix (``"0-4,9"``) → the sorted distinct seeds."""
+    seeds: set[int] = set()
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise typer.BadParameter(
+                f"--seeds: {part.strip()!r} is not a seed or a range like 0-9"
+            ) from None
+        if a < 0 or b < a:
+            raise typer.BadParameter(f"--seeds: {part.strip()!r} is not a range of seeds ≥ 0")
+        seeds.update(range(a, b + 1))
+    return sorted(seeds)
+
+
+def _outline(config: dict) -> RunOutline:
+    """One run in a worker process, reduced to what the checks read."""
+    from sim.engine import run
+
+    return RunOutline.of(run(RunConfig.model_validate(config)))
+
+
+def _across_seeds(cfgs: dict[tuple[int, str], RunConfig], jobs: int, out: Path) -> None:
+    """Every run of every seed in a pool of ``jobs`` processes; the findings per seed."""
+    outlines: dict[tuple[int, str], RunOutline] = {}
+    with (
+        ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool,
+        typer.progressbar(length=len(cfgs), label="runs", show_pos=True) as bar,
+    ):
+        futures = {pool.submit(_outline, c.model_dump(mode="json")): k for k, c in cfgs.items()}
+        for f in as_completed(futures):
+            outlines[futures[f]] = f.result()
+            bar.update(1)
+    seeds = sorted({s for s, _ in cfgs})
+    labels = [label for label in RUNS if (seeds[0], label) in cfgs]
+    per_seed = {s: paper_findings(*(outlines[s, label] for label in labels)) for s in seeds}
+    typer.echo(
+        f"{'seed':>4} {'day 1':>6} {'first strand 0.5':>16}  " + " ".join(f"{k:>5}" for k in CHECKS)
+    )
+    for s, f in per_seed.items():
+        first = outlines[s, "P_E = 0.5"].first_strand
+        typer.echo(
+            f"{s:>4} {f.measured['d1']:>6} {first or '-':>16}  "
+            + " ".join(f"{MARKS[f.passed[k]]:>5}" for k in CHECKS)
+        )
+    passing = {k: sum(f.passed[k] is True for f in per_seed.values()) for k in CHECKS}
+    undecided = {k for k in CHECKS if all(f.passed[k] is None for f in per_seed.values())}
+    counts = ", ".join(f"{k} {'–' if k in undecided else passing[k]}" for k in CHECKS)
+    typer.echo(f"seeds passing (of {len(seeds)}): {counts}")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "findings.json"
+    record = {
+        "seeds": {
+            str(s): {"passed": f.passed, "measured": f.measured} for s, f in per_seed.items()
+        },
+        "passing": passing,
+        "checks": CHECKS,
+    }
+    path.write_text(json.dumps(record, indent=2, ensure_ascii=False))
+    typer.echo(f"wrote {path}")
+
+
 def reproduce(
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out/reproduce"),
     seed: Annotated[int | None, typer.Option(help="Seed of the world and daily α.")] = None,
+    seeds: Annotated[
+        str | None,
+        typer.Option(
+            help="Several worlds, e.g. 0-9 or 0,3,7: the findings per seed and how many pass "
+            "(no figures or per-run files; runs in --jobs processes).",
+        ),
+    ] = None,
+    jobs: Annotated[int, typer.Option(min=1, help="Worker processes for --seeds.")] = 2,
     days: Annotated[int | None, typer.Option(help="Days to simulate.")] = None,
     preset_name: Annotated[str, typer.Option("--preset", help="Named preset.")] = "paper",
     config: Annotated[
@@ -43,33 +126,38 @@ def reproduce(
     findings (sim.findings) printed and written to findings.json."""
     from sim.figures import compare
 
-    configs = {
-        "P_E = 0.95": (0.95, "never", "pe095"),
-        "P_E = 0.5": (0.5, "never", "pe05"),
-    }
-    if on_divergence:
-        configs["P_E = 0.5, on_divergence"] = (0.5, "on_divergence", "pe05_on_divergence")
-    cfgs = {
-        label: build_config(
-            preset_name, config, {"p_e": pe, "seed": seed, "days": days, "replan": replan}
-        )
-        for label, (pe, replan, _) in configs.items()
-    }  # all validated before the first run starts
+    if seed is not None and seeds is not None:
+        raise typer.BadParameter("give --seed or --seeds, not both")
+    labels = [k for k in RUNS if on_divergence or "on_divergence" not in k]
+
+    def cfg_of(label: str, s: int | None, **extra: object) -> RunConfig:
+        pe, replan, _ = RUNS[label]
+        options = {"p_e": pe, "seed": s, "days": days, "replan": replan, **extra}
+        return build_config(preset_name, config, options)
+
+    if seeds is not None:
+        cfgs = {
+            (s, label): cfg_of(label, s, record_traces=False)
+            for s in parse_seeds(seeds)
+            for label in labels
+        }  # all validated before the first run starts
+        _across_seeds(cfgs, jobs, out)
+        return
+    by_label = {label: cfg_of(label, seed) for label in labels}
     runs: dict[str, RunResult] = {}
-    for label, cfg in cfgs.items():
+    for label, cfg in by_label.items():
         typer.echo(label)
         res = run_with_progress(cfg, label=label)
         typer.echo(day_table(res))
-        write_outputs(res, out / configs[label][2])
+        write_outputs(res, out / RUNS[label][2])
         runs[label] = res
     never = {k: v for k, v in runs.items() if "on_divergence" not in k}
     fig = compare.plot({k: to_dict(v) for k, v in never.items()}, out / "reproduce_pe.png")
     typer.echo("summary")
     for label, r in runs.items():
         typer.echo("  " + summary(label, r))
-    outlines = [RunOutline.of(r) for r in runs.values()]
-    findings = paper_findings(*outlines)
-    cfg0 = next(iter(cfgs.values()))
+    findings = paper_findings(*(RunOutline.of(r) for r in runs.values()))
+    cfg0 = by_label["P_E = 0.95"]
     n_days = f"{cfg0.days} day" + ("s" if cfg0.days != 1 else "")
     typer.echo(f"the paper's findings on this world (seed {cfg0.seed}, {n_days})")
     for line in findings.lines():

@@ -7,6 +7,7 @@ import json
 from typer.testing import CliRunner
 
 from app.cli import cli
+from app.commands.reproduce import parse_seeds
 
 runner = CliRunner()
 
@@ -64,3 +65,36 @@ def test_reproduce_runs_both_rates_on_one_world(tmp_path) -> None:
     assert set(findings["passed"]) == {"d1", "rise", "safe", "fast", "fail", "ondiv"}
     assert findings["passed"]["rise"] is None  # one day cannot show a rise
     assert "the paper's findings on this world (seed 0, 1 day)" in r.output
+
+
+def test_reproduce_across_seeds_gives_each_worlds_findings(tmp_path) -> None:
+    out = tmp_path / "seeds"
+    r = runner.invoke(cli, ["reproduce", "--preset", "small", "--days", "1", "--seeds", "0-1",
+                            "--jobs", "2", "--out", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "seeds passing (of 2)" in r.output
+    many = json.loads((out / "findings.json").read_text())
+    assert set(many["seeds"]) == {"0", "1"}
+    assert many["passing"]["safe"] == sum(s["passed"]["safe"] for s in many["seeds"].values())
+    assert not (out / "pe095").exists()  # the multi-seed mode keeps no per-run files
+    # the same world alone gives the same findings (runs are deterministic)
+    one = tmp_path / "one"
+    r = runner.invoke(cli, ["reproduce", "--preset", "small", "--days", "1", "--seed", "1",
+                            "--out", str(one)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    alone = json.loads((one / "findings.json").read_text())
+    assert many["seeds"]["1"] == {"passed": alone["passed"], "measured": alone["measured"]}
+
+
+def test_reproduce_rejects_bad_seeds_with_a_message(tmp_path) -> None:
+    for args, needle in [
+        (["--seeds", "a-b"], "'a-b' is not a seed"),
+        (["--seeds", "5-2"], "'5-2' is not a range"),
+        (["--seeds", "1", "--seed", "2"], "not both"),
+        (["--seeds", "0-1", "--jobs", "0"], "jobs"),
+    ]:
+        r = runner.invoke(cli, ["reproduce", *args, "--out", str(tmp_path)])
+        assert r.exit_code == 2, (args, r.output)
+        assert needle in r.output, (args, r.output)
+        assert "Traceback" not in r.output
+    assert parse_seeds("0-2, 5,1") == [0, 1, 2, 5]
