@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Annotated
 
@@ -51,24 +50,31 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(seeds)
 
 
-def _outline(config: dict) -> RunOutline:
+def _outline(task: tuple[tuple[int, str], dict]) -> tuple[tuple[int, str], RunOutline]:
     """One run in a worker process, reduced to what the checks read."""
     from sim.engine import run
 
-    return RunOutline.of(run(RunConfig.model_validate(config)))
+    key, config = task
+    return key, RunOutline.of(run(RunConfig.model_validate(config)))
 
 
 def _across_seeds(cfgs: dict[tuple[int, str], RunConfig], jobs: int, out: Path) -> None:
     """Every run of every seed in a pool of ``jobs`` processes; the findings per seed."""
     outlines: dict[tuple[int, str], RunOutline] = {}
-    with (
-        ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool,
-        typer.progressbar(length=len(cfgs), label="runs", show_pos=True) as bar,
-    ):
-        futures = {pool.submit(_outline, c.model_dump(mode="json")): k for k, c in cfgs.items()}
-        for f in as_completed(futures):
-            outlines[futures[f]] = f.result()
-            bar.update(1)
+    tasks = [(k, c.model_dump(mode="json")) for k, c in cfgs.items()]
+    try:
+        # Pool (not ProcessPoolExecutor): leaving the block terminates the workers, so an
+        # interrupt does not wait for the runs in flight
+        with (
+            mp.get_context("spawn").Pool(jobs) as pool,
+            typer.progressbar(length=len(tasks), label="runs", show_pos=True) as bar,
+        ):
+            for key, outline in pool.imap_unordered(_outline, tasks):
+                outlines[key] = outline
+                bar.update(1)
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted after {len(outlines)} of {len(tasks)} runs; nothing written")
+        raise typer.Exit(130) from None
     seeds = sorted({s for s, _ in cfgs})
     labels = [label for label in RUNS if (seeds[0], label) in cfgs]
     per_seed = {s: paper_findings(*(outlines[s, label] for label in labels)) for s in seeds}

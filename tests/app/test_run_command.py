@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 from typer.testing import CliRunner
 
@@ -98,3 +102,20 @@ def test_reproduce_rejects_bad_seeds_with_a_message(tmp_path) -> None:
         assert needle in r.output, (args, r.output)
         assert "Traceback" not in r.output
     assert parse_seeds("0-2, 5,1") == [0, 1, 2, 5]
+
+
+def test_reproduce_across_seeds_stops_at_once_on_ctrl_c(tmp_path) -> None:
+    # ~2 min of runs (~25 s each); an interrupt after a few seconds must not wait for the runs in flight
+    cmd = [sys.executable, "-m", "app.cli", "reproduce", "--days", "10", "--seeds", "0-3",
+           "--jobs", "2", "--out", str(tmp_path)]  # fmt: skip
+    default_sigint = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         preexec_fn=default_sigint)  # fmt: skip
+    time.sleep(6)
+    p.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 130, out
+    assert time.monotonic() - t0 < 10, out
+    assert "interrupted after" in out and "Traceback" not in out
+    assert not (tmp_path / "findings.json").exists()
