@@ -105,7 +105,8 @@ def test_reproduce_rejects_bad_seeds_with_a_message(tmp_path) -> None:
 
 
 def test_reproduce_across_seeds_stops_at_once_on_ctrl_c(tmp_path) -> None:
-    # ~2 min of runs (~25 s each); an interrupt after a few seconds must not wait for the runs in flight
+    # ~2 min of runs (~25 s each): an interrupt after a few seconds must not wait for the
+    # runs in flight
     cmd = [sys.executable, "-m", "app.cli", "reproduce", "--days", "10", "--seeds", "0-3",
            "--jobs", "2", "--out", str(tmp_path)]  # fmt: skip
     default_sigint = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
