@@ -15,7 +15,7 @@ from fastapi import FastAPI
 
 from app import dashboard
 from app.api import errors
-from app.api.routes import days, edges, events, plan, presets, runs, traces, world
+from app.api.routes import days, edges, events, findings, plan, presets, runs, traces, world
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
 from app.executor import RunExecutor
@@ -67,7 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     errors.install(app)
-    for r in (runs, world, days, traces, edges, events, plan, presets):
+    for r in (runs, world, days, traces, edges, events, plan, presets, findings):
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
 
