@@ -420,6 +420,39 @@ def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -
     page.screenshot(path=str(tmp_path / "failing-run.png"), full_page=True)
 
 
+def test_compare_shows_the_papers_findings_for_a_pair_on_one_world(page, server, tmp_path) -> None:
+    cfg = {"preset": "small", "seed": 3, "days": 2, "config": {"world": WORLD}}
+    with api(server) as c:
+        ids = {}
+        for role, p_e, replan in (("pe095", 0.95, "never"), ("pe05", 0.5, "never"),
+                                  ("on_divergence", 0.5, "on_divergence")):  # fmt: skip
+            ids[role] = c.post("/runs", json={**cfg, "p_e": p_e, "replan": replan}).json()["id"]
+        for rid in ids.values():
+            wait_for(c, rid, finished, timeout=120)
+        want = c.get("/findings", params=ids).json()
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    for rid in ids.values():
+        page.check(f"tr[data-run-id='{rid}'] input.cmp")
+    page.click("#tab-compare")
+    page.wait_for_selector("#compare-findings:not([hidden]) li[data-check]", timeout=TIMEOUT_MS)
+    page.wait_for_function(
+        "n => document.querySelectorAll('#findings-list li').length === n", arg=len(want["checks"])
+    )
+    shown = page.eval_on_selector_all(
+        "#findings-list li",
+        "els => els.map(e => [e.dataset.check, e.dataset.passed, e.textContent])",
+    )
+    assert [c for c, _, _ in shown] == list(want["checks"])
+    for check, passed, text in shown:
+        assert passed == {True: "true", False: "false", None: "null"}[want["passed"][check]]
+        assert want["measured"][check] in text
+    assert f"on_divergence #{ids['on_divergence']}" in page.inner_text("#findings-hint")
+    page.screenshot(path=str(tmp_path / "compare-findings.png"), full_page=True)
+    # without the P_E 0.5 run planned once a day there is no pair: the findings go away
+    page.uncheck(f"tr[data-run-id='{ids['pe05']}'] input.cmp")
+    page.wait_for_selector("#compare-findings", state="hidden", timeout=TIMEOUT_MS)
+
+
 def test_extend_and_delete_from_the_run_view(page, server) -> None:
     with api(server) as c:
         rid = c.post("/runs", json={**SMALL, "days": 1}).json()["id"]

@@ -804,6 +804,7 @@ async function renderCompare() {
     return tr;
   });
   $("compare-table").querySelector("tbody").replaceChildren(...rows);
+  await renderFindings(runs.map(({ run }) => run));
   const nDays = Math.max(0, ...runs.map(({ days }) => days.length));
   const xa = axis("day", { dtick: nDays > 25 ? undefined : 1 });
   await Promise.all([
@@ -824,6 +825,38 @@ async function renderCompare() {
         showarrow: false, font: { color: "#6b7488", size: 11 } }] : [],
     }), key),
   ]);
+}
+
+// The paper's findings (GET /findings) when the ticked runs hold a P_E 0.95 and a P_E 0.5 run
+// planned once a day on one world (and maybe a P_E 0.5 on_divergence run there too).
+async function renderFindings(runs) {
+  const box = $("compare-findings");
+  const fromDay1 = runs.filter((r) => r.continue_from == null);
+  const pick = (p, mode, world) => fromDay1.find((r) => r.p_e === p && r.replan === mode
+    && (world == null || r.world_id === world));
+  const high = pick(0.95, "never");
+  const low = high && pick(0.5, "never", high.world_id);
+  if (!low) {
+    box.hidden = true;
+    return;
+  }
+  const div = pick(0.5, "on_divergence", high.world_id);
+  const q = new URLSearchParams({ pe095: high.id, pe05: low.id });
+  if (div) q.set("on_divergence", div.id);
+  const f = await api(`/findings?${q}`);
+  const runsRead = Object.entries(f.runs).map(([role, id]) => `${role} #${id}`).join(", ");
+  $("findings-hint").textContent = `(world ${f.world_id}, ${f.days} days; ${runsRead})`;
+  const MARK = { true: ["✓", "pass"], false: ["✗", "fail"], null: ["–", "muted"] };
+  $("findings-list").replaceChildren(...Object.entries(f.checks).map(([name, what]) => {
+    const li = document.createElement("li");
+    const [mark, cls] = MARK[f.passed[name]];
+    li.dataset.check = name;
+    li.dataset.passed = String(f.passed[name]);
+    li.innerHTML = `<span class="mark ${cls}">${mark}</span><b>${name}</b> ${what}: `;
+    li.append(document.createTextNode(f.measured[name]));
+    return li;
+  }));
+  box.hidden = false;
 }
 
 function showView(name) {
