@@ -421,20 +421,22 @@ def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -
 
 
 def test_compare_shows_the_papers_findings_for_a_pair_on_one_world(page, server, tmp_path) -> None:
-    cfg = {"preset": "small", "seed": 3, "days": 2, "config": {"world": WORLD}}
+    # the form's "paper's comparison": three runs on its world, Compare follows them live
+    fill_form(page, seed="3", days="2", config='{"world": {"grid_size": 100, "time_limit": 300}}')
+    page.click("#f-pair")
+    page.wait_for_selector("#view-compare:not([hidden])", timeout=30_000)
     with api(server) as c:
-        ids = {}
-        for role, p_e, replan in (("pe095", 0.95, "never"), ("pe05", 0.5, "never"),
-                                  ("on_divergence", 0.5, "on_divergence")):  # fmt: skip
-            ids[role] = c.post("/runs", json={**cfg, "p_e": p_e, "replan": replan}).json()["id"]
+        newest = c.get("/runs", params={"limit": 3}).json()["items"]
+        roles = {(0.95, "never"): "pe095", (0.5, "never"): "pe05",
+                 (0.5, "on_divergence"): "on_divergence"}  # fmt: skip
+        ids = {roles[r["p_e"], r["replan"]]: r["id"] for r in newest}
+        assert len(ids) == 3 and {r["seed"] for r in newest} == {3}
         for rid in ids.values():
             wait_for(c, rid, finished, timeout=120)
         want = c.get("/findings", params=ids).json()
-    page.evaluate("() => window.hierctl.refreshRuns()")
-    for rid in ids.values():
-        page.check(f"tr[data-run-id='{rid}'] input.cmp")
-    page.click("#tab-compare")
-    page.wait_for_selector("#compare-findings:not([hidden]) li[data-check]", timeout=TIMEOUT_MS)
+    assert want["days"] == 2
+    # the last poll redraws once more when the runs end: the findings of both days
+    page.wait_for_selector("#findings-hint:has-text('2 days')", timeout=TIMEOUT_MS)
     page.wait_for_function(
         "n => document.querySelectorAll('#findings-list li').length === n", arg=len(want["checks"])
     )

@@ -21,6 +21,7 @@ const state = {
   vehicle: 0,
   edge: null, // "i-j"
   compare: new Set(),
+  compareActive: false, // a compared run was queued or running at the last poll
   events: null,
   traceCache: new Map(),
   plansCache: new Map(),
@@ -140,10 +141,14 @@ async function refreshRuns() {
       || cur.progress.days_done !== state.run.progress.days_done;
     if (changed) await refreshRun();
   }
-  if ([...state.compare].some((id) => {
+  // redraw compare while a compared run is active, and once more when the last one ends
+  const active = [...state.compare].some((id) => {
     const r = page.items.find((x) => x.id === id);
     return r && ACTIVE.has(r.status);
-  }) && !$("view-compare").hidden) await renderCompare();
+  });
+  const ended = state.compareActive && !active;
+  state.compareActive = active;
+  if ((active || ended) && !$("view-compare").hidden) await renderCompare();
   return page.items;
 }
 
@@ -268,6 +273,37 @@ async function submitForm(ev) {
     await refreshRuns();
     schedulePoll();
     await openRun(run.id);
+  } catch (e) {
+    if (e instanceof ApiError) showFormErrors(e.message, e.body && e.body.errors);
+    else showFormErrors(String(e), []);
+  } finally {
+    btn.disabled = false;
+  }
+}
+
+// The paper's comparison (Sec. VI) from the form: its world and days, the three runs the
+// findings read; Compare opens on them and follows them as they run.
+const PAIR = [[0.95, "never"], [0.5, "never"], [0.5, "on_divergence"]];
+
+async function launchPair() {
+  clearFormErrors();
+  const btn = $("f-pair");
+  btn.disabled = true;
+  try {
+    const body = formBody();
+    if (body.continue_from !== undefined) {
+      throw new ApiError(0, { detail: "continue_from: the comparison learns from day 1; "
+        + "choose a fresh history", errors: [{ field: "continue_from", reason: "must be empty" }] });
+    }
+    const ids = [];
+    for (const [p_e, replan] of PAIR) {
+      const run = await api("/runs", { method: "POST", body: JSON.stringify({ ...body, p_e, replan }) });
+      ids.push(run.id);
+    }
+    state.compare = new Set(ids);
+    await refreshRuns();
+    schedulePoll();
+    showView("compare");
   } catch (e) {
     if (e instanceof ApiError) showFormErrors(e.message, e.body && e.body.errors);
     else showFormErrors(String(e), []);
@@ -843,9 +879,20 @@ async function renderFindings(runs) {
   const div = pick(0.5, "on_divergence", high.world_id);
   const q = new URLSearchParams({ pe095: high.id, pe05: low.id });
   if (div) q.set("on_divergence", div.id);
-  const f = await api(`/findings?${q}`);
+  let f;
+  try {
+    f = await api(`/findings?${q}`);
+  } catch (e) {
+    if (!(e instanceof ApiError)) throw e;
+    // e.g. a run of the pair has no stored day yet: say so, the next poll redraws
+    $("findings-hint").textContent = `(${e.message})`;
+    $("findings-list").replaceChildren();
+    box.hidden = false;
+    return;
+  }
   const runsRead = Object.entries(f.runs).map(([role, id]) => `${role} #${id}`).join(", ");
-  $("findings-hint").textContent = `(world ${f.world_id}, ${f.days} days; ${runsRead})`;
+  const nDays = `${f.days} day${f.days === 1 ? "" : "s"}`;
+  $("findings-hint").textContent = `(world ${f.world_id}, ${nDays}; ${runsRead})`;
   const MARK = { true: ["✓", "pass"], false: ["✗", "fail"], null: ["–", "muted"] };
   $("findings-list").replaceChildren(...Object.entries(f.checks).map(([name, what]) => {
     const li = document.createElement("li");
@@ -876,6 +923,7 @@ function debounce(fn, ms) {
 
 async function main() {
   $("run-form").addEventListener("submit", submitForm);
+  $("f-pair").addEventListener("click", () => launchPair().catch(report));
   document.querySelectorAll(".tab").forEach((b) => b.addEventListener("click", () => showView(b.dataset.view)));
   const redrawDay = debounce(() => {
     renderDayCharts().catch(report);
