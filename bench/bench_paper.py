@@ -25,9 +25,6 @@ def _summary(pe: float, replan: str, seed: int, charging: str = "plan_soc") -> d
     r = run(cfg)
     return {
         "outline": RunOutline.of(r),
-        "planned": r.planned_per_day(),
-        "d1": [v.customers_planned for v in r.days[0].vehicles],
-        "strands": [d.stranded for d in r.days],
         "late": [sum(v.late for v in d.vehicles) for d in r.days],
         "wall": r.timing.wall_s,
     }
@@ -52,8 +49,9 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         rows.append(evaluate(s, a, b, c))
         e = rows[-1]
         e["d"] = d
-        strands = sum(b["strands"]), sum(c["strands"]), sum(d["strands"])
-        print(s, {k: e[k] for k in CHECKS}, a["planned"], b["planned"], strands, flush=True)
+        oa, ob, oc, od = (r["outline"] for r in (a, b, c, d))
+        strands = sum(ob.strands), sum(oc.strands), sum(od.strands)
+        print(s, {k: e[k] for k in CHECKS}, oa.planned, ob.planned, strands, flush=True)
     ok = lambda e: "✓" if e else "✗"  # noqa: E731
     lines = [
         "## Paper reproduction (Sec. VI)",
@@ -74,11 +72,11 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in rows:
-        a, b, c = e["a"], e["b"], e["c"]
+        a, b, c, d = (e[k]["outline"] for k in "abcd")
         lines.append(
-            f"| {e['seed']} | {'/'.join(map(str, a['d1']))} | {' '.join(map(str, a['planned']))}"
-            f" | {' '.join(map(str, b['planned']))} | {e['first_fail'] or '-'} | "
-            f"{sum(b['strands'])} / {sum(c['strands'])} / {sum(e['d']['strands'])} | "
+            f"| {e['seed']} | {'/'.join(map(str, a.day1))} | {' '.join(map(str, a.planned))}"
+            f" | {' '.join(map(str, b.planned))} | {e['first_fail'] or '-'} | "
+            f"{sum(b.strands)} / {sum(c.strands)} / {sum(d.strands)} | "
             + " | ".join(ok(e[k]) for k in CHECKS)
             + " |"
         )
@@ -89,8 +87,8 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         + " |"
     )
     allp = sum(all(e[k] for k in CHECKS) for e in rows)
-    strands = [sum(sum(e[r]["strands"]) for e in rows) for r in "bcd"]
-    fail_time = sum(any(e["d"]["strands"][:14]) for e in rows)
+    strands = [sum(sum(e[r]["outline"].strands) for e in rows) for r in "bcd"]
+    fail_time = sum(any(e["d"]["outline"].strands[:14]) for e in rows)
     lines += [
         "",
         f"All six checks on {allp}/{n_seeds} seeds; default seed 0: "

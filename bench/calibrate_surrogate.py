@@ -69,15 +69,15 @@ def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[di
     return out
 
 
-def _summary(args: tuple[dict, int, float]) -> dict:
-    """The fields of bench_paper's run summary that the surrogate can give."""
+def _summary(args: tuple[dict, int, float]) -> RunOutline:
+    """What the checks of sim.findings read, from a surrogate run."""
     overrides, seed, p_e = args
     days = simulate(WorldConfig.model_validate(overrides), seed, p_e)
-    return {
-        "planned": [sum(d["planned"]) for d in days],
-        "day1": days[0]["planned"],
-        "strands": [int(d["strand"]) for d in days],
-    }
+    return RunOutline(
+        planned=[sum(d["planned"]) for d in days],
+        day1=days[0]["planned"],
+        strands=[int(d["strand"]) for d in days],
+    )
 
 
 def main() -> None:
@@ -92,7 +92,7 @@ def main() -> None:
     checks = [c for c in CHECKS if c != "ondiv"]  # on_divergence is not modelled here
     passed = dict.fromkeys(checks, 0)
     for s in range(seeds):
-        a, b = (RunOutline(**o) for o in outs[2 * s : 2 * s + 2])
+        a, b = outs[2 * s : 2 * s + 2]
         e = paper_findings(a, b).passed
         for c in checks:
             passed[c] += bool(e[c])

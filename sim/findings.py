@@ -73,8 +73,7 @@ class Findings:
 
     def lines(self) -> list[str]:
         """One line per check: ✓ / ✗ / – , the check, what was measured."""
-        mark = {True: "✓", False: "✗", None: "–"}
-        return [f"{mark[self.passed[k]]} {k:<5} {CHECKS[k]}: {self.measured[k]}" for k in CHECKS]
+        return [f"{MARKS[self.passed[k]]} {k:<5} {CHECKS[k]}: {self.measured[k]}" for k in CHECKS]
 
 
 def paper_findings(

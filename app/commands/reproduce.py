@@ -134,7 +134,7 @@ def reproduce(
 
     if seed is not None and seeds is not None:
         raise typer.BadParameter("give --seed or --seeds, not both")
-    labels = [k for k in RUNS if on_divergence or "on_divergence" not in k]
+    labels = [k for k, (_, replan, _) in RUNS.items() if on_divergence or replan == "never"]
 
     def cfg_of(label: str, s: int | None, **extra: object) -> RunConfig:
         pe, replan, _ = RUNS[label]
@@ -157,7 +157,7 @@ def reproduce(
         typer.echo(day_table(res))
         write_outputs(res, out / RUNS[label][2])
         runs[label] = res
-    never = {k: v for k, v in runs.items() if "on_divergence" not in k}
+    never = {k: v for k, v in runs.items() if RUNS[k][1] == "never"}
     fig = compare.plot({k: to_dict(v) for k, v in never.items()}, out / "reproduce_pe.png")
     typer.echo("summary")
     for label, r in runs.items():

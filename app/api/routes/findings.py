@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app import runs as ops
@@ -37,8 +37,8 @@ def _outline(db: Session, run: RunRow, days: int) -> RunOutline:
     return RunOutline([d.customers_planned for d in rows], list(day1), [d.stranded for d in rows])
 
 
-def _stored_days(db: Session, run: RunRow) -> list[int]:
-    return list(db.scalars(select(DayRow.day).where(DayRow.run_id == run.id).order_by(DayRow.day)))
+def _days_stored(db: Session, run: RunRow) -> int:
+    return db.scalar(select(func.count()).where(DayRow.run_id == run.id)) or 0
 
 
 @router.get("/findings", response_model=FindingsOut, summary="The paper's findings on runs")
@@ -76,11 +76,11 @@ def get_findings(
                 "learning); the findings read a run from day 1",
                 field=role,
             )
-    stored = {role: _stored_days(db, run) for role, run in runs.items()}
+    stored = {role: _days_stored(db, run) for role, run in runs.items()}
     for role, days in stored.items():
         if not days:
             raise InvalidInput(f"run {runs[role].id} has no stored day yet", field=role)
-    n = min(len(d) for d in stored.values())
+    n = min(stored.values())
     outlines = [_outline(db, runs[role], n) for role in ("pe095", "pe05", "on_divergence")
                 if role in runs]  # fmt: skip
     f = paper_findings(*outlines)
