@@ -17,11 +17,11 @@ import uuid
 from collections.abc import Iterable
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import store
-from app.db.models import EdgeObservationRow, EventRow, RunRow, TraceRow, utcnow
+from app.db.models import EdgeBoundRow, EdgeObservationRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import make_engine, make_session_factory
 from controllers.frame import EdgeFrame
 from controllers.safe_set import SafeSet, StoredTrajectory
@@ -219,6 +219,13 @@ def _execute(
     with factory.begin() as s:
         _own(s, run_id, claim)
         if done == 0 and engine.edges:
+            # A run stopped before its first day kept these rows: rewrite them, the history
+            # they come from is the same
+            s.execute(
+                delete(EdgeBoundRow).where(
+                    EdgeBoundRow.run_id == run_id, EdgeBoundRow.day == first - 1
+                )
+            )
             store.add_bounds(s, run_id, _start_bounds(engine, first - 1))
         s.add(
             EventRow(

@@ -316,6 +316,50 @@ def test_a_dead_worker_interrupts_its_run_which_resumes(server) -> None:
         assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3, 4]
 
 
+def test_a_continuation_killed_before_its_first_day_resumes(server, first_run) -> None:
+    """Its start (the bounds it inherits, stored as day first − 1) is written before day 1:
+    a resume must rewrite it, not trip over the rows already there."""
+    import os
+    import sqlite3
+    import time
+
+    db_path = server.data_dir / "hierctl.db"
+    with server.client() as c:
+        run_id = c.post("/runs", json={"continue_from": first_run["id"], "days": 3}).json()["id"]
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60:
+            with sqlite3.connect(db_path) as db:
+                (started,) = db.execute(
+                    "SELECT count(*) FROM events WHERE run_id = ? AND kind = 'run_started'",
+                    (run_id,),
+                ).fetchone()
+                (pid,) = db.execute(
+                    "SELECT worker_pid FROM runs WHERE id = ?", (run_id,)
+                ).fetchone()
+            if started:
+                break
+            time.sleep(0.01)
+        assert started and pid
+        os.kill(pid, signal.SIGKILL)
+        run = wait_for(c, run_id, finished, timeout=60)
+        if run["status"] == "succeeded" or run["progress"]["days_done"] > 0:
+            pytest.skip("the first day was stored before the kill landed")
+        with sqlite3.connect(db_path) as db:
+            (kept,) = db.execute(
+                "SELECT count(*) FROM edge_bounds WHERE run_id = ? AND day = 3", (run_id,)
+            ).fetchone()
+        assert kept > 0, "the inherited bounds were stored before day 1"
+        assert c.post(f"/runs/{run_id}/resume").status_code == 202
+        run = wait_for(c, run_id, finished)
+        assert run["status"] == "succeeded", run["error"]
+        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [4, 5, 6]
+        with sqlite3.connect(db_path) as db:
+            (again,) = db.execute(
+                "SELECT count(*) FROM edge_bounds WHERE run_id = ? AND day = 3", (run_id,)
+            ).fetchone()
+        assert again == kept
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
