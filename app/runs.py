@@ -15,6 +15,8 @@ from typing import Any
 
 from pydantic import ValidationError
 from sqlalchemy import delete, func, select, update
+from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from app.db.models import (
@@ -109,18 +111,27 @@ def world_key(cfg: RunConfig) -> str:
 def _world_row(session: Session, cfg: RunConfig) -> WorldRow:
     key = world_key(cfg)
     row = session.scalar(select(WorldRow).where(WorldRow.key == key))
-    if row is None:
-        w = generate_world(cfg.world, cfg.seed)
-        row = WorldRow(
-            key=key,
-            seed=cfg.seed,
-            config=cfg.world.model_dump(mode="json"),
-            n_nodes=w.n_nodes,
-            positions=w.positions.tolist(),
-            kinds=[k.value for k in w.kinds],
-        )
-        session.add(row)
-        session.flush()
+    if row is not None:
+        return row
+    w = generate_world(cfg.world, cfg.seed)
+    values = {
+        "key": key,
+        "seed": cfg.seed,
+        "config": cfg.world.model_dump(mode="json"),
+        "n_nodes": w.n_nodes,
+        "positions": w.positions.tolist(),
+        "kinds": [k.value for k in w.kinds],
+    }
+    # Two requests may store the same new world at once: the second must find the first's
+    # row, not fail on the unique key (a SAVEPOINT would need pysqlite's BEGIN workaround)
+    dialect = session.get_bind().dialect.name
+    if dialect in ("sqlite", "postgresql"):
+        insert = sqlite_insert if dialect == "sqlite" else postgresql_insert
+        session.execute(insert(WorldRow).values(**values).on_conflict_do_nothing(["key"]))
+        return session.scalars(select(WorldRow).where(WorldRow.key == key)).one()
+    row = WorldRow(**values)
+    session.add(row)
+    session.flush()
     return row
 
 

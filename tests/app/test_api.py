@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import signal
 
+import httpx
 import numpy as np
 import pytest
 
@@ -110,6 +111,25 @@ def test_two_runs_write_at_once(server) -> None:
         both = [wait_for(c, i, finished) for i in ids]
         assert [r["status"] for r in both] == ["succeeded", "succeeded"], [r["error"] for r in both]
         assert all(len(c.get(f"/runs/{i}/days").json()) == 2 for i in ids)
+
+
+def test_concurrent_requests_on_a_new_world_share_it(server) -> None:
+    """The first request on a world stores it; requests racing it find that row."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    body = {**SMALL, "days": 1, "seed": 97}
+
+    def post(_: int) -> httpx.Response:
+        with server.client() as c:
+            return c.post("/runs", json=body)
+
+    with ThreadPoolExecutor(4) as pool:
+        answers = list(pool.map(post, range(4)))
+    assert [r.status_code for r in answers] == [202] * 4, [r.text for r in answers]
+    assert len({r.json()["world_id"] for r in answers}) == 1
+    with server.client() as c:
+        for r in answers:
+            c.post(f"/runs/{r.json()['id']}/cancel")
 
 
 def test_days_plans_and_traces_agree_with_the_engine(server, first_run, reference) -> None:
