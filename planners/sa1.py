@@ -31,14 +31,20 @@ from planners.signals import (
 
 @dataclass(frozen=True)
 class Divergence:
-    """Why SA1 asks for a re-plan of one vehicle (empty ``reasons`` = no re-plan)."""
+    """How the vehicle diverges from its plan, and whether a re-plan is of any use.
+
+    ``reasons`` are reported whenever a test fires (empty = on plan). ``at_end``: the vehicle
+    is at its plan's last stop, so nothing is left to re-plan and ``replan`` is False even
+    when it diverged (e.g. home late or emptier than planned).
+    """
 
     vehicle: int
     reasons: tuple[str, ...]
+    at_end: bool = False
 
     @property
     def replan(self) -> bool:
-        return bool(self.reasons)
+        return bool(self.reasons) and not self.at_end
 
 
 class SituationalAwareness1:
@@ -193,7 +199,8 @@ class SituationalAwareness1:
         Reasons: SOC below SOC_ref by more than ``soc_threshold``; time past k_ref by more
         than ``time_threshold``; the upper bounds summed over the plan's remaining edges
         rose by more than ``model_change_threshold`` (relative) since the plan was made;
-        or the forecast π̂1 under the current model is infeasible.
+        or the forecast π̂1 under the current model is infeasible. At the plan's last stop
+        the reasons are still reported but ``replan`` is False (nothing left to re-plan).
         """
         plan = self._plans.get(vehicle)
         if plan is None:
@@ -227,4 +234,5 @@ class SituationalAwareness1:
                     )
             if cur.node == ref.node and not self.plan_status(vehicle, problem).forecast_feasible:
                 reasons.append("forecast under the current model is infeasible")
-        return Divergence(vehicle, tuple(reasons))
+        at_end = cur.node == ref.node and not legs
+        return Divergence(vehicle, tuple(reasons), at_end)

@@ -77,7 +77,11 @@ class Engine:
     def on_arrival(
         self, vehicle: int, obs: EdgeObservation, remaining: list[int]
     ) -> tuple[VehiclePlan | None, str]:
-        """SA1 update, divergence test, and (mode on_divergence) DM1 re-plan of the vehicle."""
+        """SA1 update, divergence test, and (mode on_divergence) DM1 re-plan of the vehicle.
+
+        A divergence at the plan's last stop is recorded but re-plans nothing (SA1's
+        ``Divergence.replan`` is False there: no leg is left).
+        """
         t0 = time.perf_counter()
         self.sa1.observe(obs)
         self._record_observation(vehicle, obs)

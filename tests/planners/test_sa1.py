@@ -101,6 +101,29 @@ def test_state_plan_status_and_divergence() -> None:
     assert sa.plan_rest(1) == plan.plans[1].nodes
 
 
+def test_divergence_at_the_plans_last_stop_is_reported_but_asks_no_replan() -> None:
+    sa = _sa1(n=3)
+    plan = VehiclePlan(0, (Stop(0, 100.0, 0.0), Stop(1, 90.0, 10.0), Stop(0, 80.0, 20.0)), (1,))
+    sa.start_day([VehicleState(0, 0, 100.0, 0.0)])
+    sa.set_plan(plan)
+    problem = ProblemData(
+        kinds=("depot", "customer", "customer"),
+        time=np.full((3, 3), 10.0) * (1 - np.eye(3)),
+        energy=np.full((3, 3), 10.0) * (1 - np.eye(3)),
+        fleet_size=1,
+    )
+    # at the customer, far below SOC_ref and late: the rest of the plan is worth re-planning
+    sa.observe(EdgeObservation(0, 0, 1, 50.0, 40.0, 60.0, 50.0))
+    mid = sa.divergence(0, problem)
+    assert mid.reasons and not mid.at_end and mid.replan
+    # home, emptier and later than planned: reported, but nothing is left to re-plan
+    sa.observe(EdgeObservation(0, 1, 0, 50.0, 40.0, 20.0, 100.0))
+    end = sa.divergence(0, problem)
+    reasons = " ".join(end.reasons)
+    assert "below SOC_ref" in reasons and "past k_ref" in reasons
+    assert end.at_end and not end.replan
+
+
 def test_model_change_triggers_replan_only_when_bounds_rise() -> None:
     problem, _ = random_instance(2, n_customers=6, bounds="tight", time_limit=80.0)
     n = problem.n_nodes

@@ -13,7 +13,7 @@ import simpy
 
 from controllers.agent import Level0Agent
 from controllers.settings import Level0Settings
-from planners.signals import EdgeObservation, Stop, VehiclePlan
+from planners.signals import EdgeObservation, Stop, VehiclePlan, VehicleState
 from sim.config import RunConfig
 from sim.engine import Engine, run
 from sim.results import VehicleDay, to_dict
@@ -287,3 +287,18 @@ def test_a_stranded_traversal_teaches_sa1_its_whole_edge_estimate() -> None:
     assert engine.sa1.samples(0, 1)[-1] == (6.0, 20.0)
     assert engine.sa1.model().energy_hi[0, 1] > max(before, 20.0)
     assert engine.edges["0-1"].observations[-1][2:] == (6.0, 20.0)
+
+
+def test_divergence_at_the_final_depot_arrival_is_recorded_without_a_replan() -> None:
+    cfg = RunConfig(days=1, seed=1, world=SMALL, focus_edge=(0, 1), replan="on_divergence")
+    engine = Engine(cfg)
+    engine.sa1.start_day([VehicleState(0, 0, 100.0, 0.0)])
+    engine.sa1.set_plan(
+        VehiclePlan(0, (Stop(0, 100.0, 0.0), Stop(1, 90.0, 10.0), Stop(0, 80.0, 20.0)), (1,))
+    )
+    # the customer on plan, then home far emptier and later than planned
+    plan, reasons = engine.on_arrival(0, EdgeObservation(0, 0, 1, 10.0, 10.0, 90.0, 10.0), [])
+    assert plan is None and reasons == ""
+    plan, reasons = engine.on_arrival(0, EdgeObservation(0, 1, 0, 60.0, 60.0, 30.0, 70.0), [])
+    assert "below SOC_ref" in reasons and "past k_ref" in reasons  # reported ...
+    assert plan is None  # ... but there is nothing left to re-plan
