@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 
 from app.db.models import (
     ACTIVE_STATUSES,
+    DB_INT_MAX,
     EdgeObservationRow,
     EventRow,
     RunRow,
@@ -88,6 +89,8 @@ def _apply(cfg: RunConfig, changes: dict[str, Any], prefix: str) -> RunConfig:
 
 def _check_caps(cfg: RunConfig, settings: Settings) -> None:
     w = cfg.world
+    if cfg.seed > DB_INT_MAX:  # the config may carry its own seed
+        raise InvalidInput(f"must be ≤ {DB_INT_MAX} (stored as a 64-bit integer)", "seed")
     if cfg.days > settings.max_days:
         raise InvalidInput(f"at most {settings.max_days} days per run on this server", "days")
     if w.n_customers > settings.max_customers:

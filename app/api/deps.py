@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Annotated
 
-from fastapi import Request
+from fastapi import Path, Request
 from sqlalchemy.orm import Session
 
+from app.db.models import DB_INT_MAX
 from app.executor import RunExecutor
 from app.settings import Settings
+
+# Ids and indices in paths: ≥ 0 and within what the database can hold (a larger one cannot
+# exist, and binding it would fail in the driver instead of giving a 404)
+PathInt = Annotated[int, Path(ge=0, le=DB_INT_MAX)]
 
 
 def get_db(request: Request) -> Iterator[Session]:

@@ -7,6 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.db.models import DB_INT_MAX
+
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
 
@@ -18,13 +20,16 @@ class RunCreate(BaseModel):
     preset: str | None = Field(
         None, description="Named preset (GET /presets); default 'paper', or the source run's."
     )
-    seed: int | None = Field(None, ge=0, description="Seed of the world and the daily α.")
+    seed: int | None = Field(
+        None, ge=0, le=DB_INT_MAX, description="Seed of the world and the daily α."
+    )
     days: int | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
     p_e: float | None = Field(None, gt=0, lt=1, description="Confidence P_E of eq. (pe).")
     replan: Literal["never", "on_divergence"] | None = Field(None, description="Re-plan mode.")
     continue_from: int | None = Field(
         None,
         ge=1,
+        le=DB_INT_MAX,
         description="Start from the learning history of this earlier run on the same world; "
         "the days continue its numbering.",
     )

@@ -444,6 +444,37 @@ def test_unknown_ids_are_404(server, first_run) -> None:
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "fields"
 
 
+def test_integers_beyond_64_bits_are_422(server, first_run) -> None:
+    """Ids and counts the database cannot hold are bad input, named, not a driver error."""
+    rid, big = first_run["id"], 2**63
+    with server.client() as c:
+        for path, params, field in (
+            (f"/runs/{big}", {}, "run_id"),
+            ("/runs", {"offset": big}, "offset"),
+            (f"/runs/{rid}/days/{big}/plans", {}, "day"),
+            (f"/runs/{rid}/days/1/vehicles/{big}/trace", {}, "vehicle"),
+            (f"/runs/{rid}/days/1/vehicles/0/trace", {"every": big}, "every"),
+            (f"/runs/{rid}/edges/0/{big}", {}, "j"),
+            ("/findings", {"pe095": rid, "pe05": big}, "pe05"),
+            (f"/runs/{rid}/events", {"after": big}, "after"),
+        ):
+            r = c.get(path, params=params)
+            assert r.status_code == 422, (path, r.text)
+            assert r.json()["errors"][0]["field"] == field
+        for body, field in (
+            ({"seed": big}, "seed"),
+            ({"config": {"seed": big}}, "seed"),
+            ({"continue_from": big}, "continue_from"),
+        ):
+            r = c.post("/runs", json=body)
+            assert r.status_code == 422 and r.json()["errors"][0]["field"] == field, r.text
+        # an event id past any stored one: nothing newer, the stream ends cleanly
+        r = c.get(
+            f"/runs/{rid}/events", params={"follow": False}, headers={"Last-Event-ID": str(big)}
+        )
+        assert r.status_code == 200 and "event:" not in r.text
+
+
 def test_list_runs_is_paginated(server, first_run) -> None:
     with server.client() as c:
         page = c.get("/runs", params={"limit": 1}).json()

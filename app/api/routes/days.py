@@ -9,7 +9,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from app import runs as ops
-from app.api.deps import get_db
+from app.api.deps import PathInt, get_db
 from app.db.models import DayRow, PlanRow, VehicleDayRow
 from app.errors import NotFound
 from app.schemas.days import DayPlans, DaySummary, PlanOut, StopOut, VehiclePlans, VehicleSummary
@@ -19,7 +19,7 @@ Db = Annotated[Session, Depends(get_db)]
 
 
 @router.get("/{run_id}/days", response_model=list[DaySummary], summary="Per-day summary")
-def list_days(run_id: int, db: Db) -> list[DaySummary]:
+def list_days(run_id: PathInt, db: Db) -> list[DaySummary]:
     """One row per stored day: served and planned per vehicle, min SOC, failures, re-plans."""
     ops.get_run(db, run_id)
     days = db.scalars(select(DayRow).where(DayRow.run_id == run_id).order_by(DayRow.day))
@@ -74,7 +74,7 @@ def list_days(run_id: int, db: Db) -> list[DaySummary]:
 
 
 @router.get("/{run_id}/days/{day}/plans", response_model=DayPlans, summary="Plans of a day")
-def day_plans(run_id: int, day: int, db: Db) -> DayPlans:
+def day_plans(run_id: PathInt, day: PathInt, db: Db) -> DayPlans:
     """π1 of each vehicle at the day start (seq 0), then each re-plan with its cause."""
     ops.get_run(db, run_id)
     vds = list(

@@ -9,7 +9,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app import runs as ops
-from app.api.deps import get_db
+from app.api.deps import PathInt, get_db
 from app.db.models import EdgeBoundRow, EdgeObservationRow
 from app.errors import NotFound
 from app.schemas.edges import BoundsOut, EdgeDetail, EdgeSummary, ObservationOut
@@ -30,7 +30,7 @@ def _bounds(b: EdgeBoundRow) -> BoundsOut:
 
 
 @router.get("/{run_id}/edges", response_model=list[EdgeSummary], summary="Learned edges")
-def list_edges(run_id: int, db: Db) -> list[EdgeSummary]:
+def list_edges(run_id: PathInt, db: Db) -> list[EdgeSummary]:
     """Every edge with history: its number of observations and its latest bounds."""
     ops.get_run(db, run_id)
     counts = dict(
@@ -59,7 +59,7 @@ def list_edges(run_id: int, db: Db) -> list[EdgeSummary]:
 
 
 @router.get("/{run_id}/edges/{i}/{j}", response_model=EdgeDetail, summary="One edge's learning")
-def get_edge(run_id: int, i: int, j: int, db: Db) -> EdgeDetail:
+def get_edge(run_id: PathInt, i: PathInt, j: PathInt, db: Db) -> EdgeDetail:
     """Observations (T, E) with day and vehicle, and the bounds at the end of every day.
 
     Edges are undirected (R_ij = R_ji): (i, j) and (j, i) name the same edge. A bounds row

@@ -19,8 +19,8 @@ from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
 from app import runs as ops
-from app.api.deps import get_settings
-from app.db.models import ACTIVE_STATUSES, EventRow, RunRow
+from app.api.deps import PathInt, get_settings
+from app.db.models import ACTIVE_STATUSES, DB_INT_MAX, EventRow, RunRow
 from app.settings import Settings
 
 router = APIRouter(prefix="/runs", tags=["events"])
@@ -41,10 +41,12 @@ def _format(e: EventRow) -> str:
     responses={200: {"content": {"text/event-stream": {}}}},
 )
 async def events(
-    run_id: int,
+    run_id: PathInt,
     request: Request,
     settings: Annotated[Settings, Depends(get_settings)],
-    after: Annotated[int, Query(ge=0, description="Send events with a larger id.")] = 0,
+    after: Annotated[
+        int, Query(ge=0, le=DB_INT_MAX, description="Send events with a larger id.")
+    ] = 0,
     follow: Annotated[bool, Query(description="Keep streaming while the run is active.")] = True,
     last_event_id: Annotated[str | None, Header()] = None,
 ) -> StreamingResponse:
@@ -55,7 +57,10 @@ async def events(
             ops.get_run(s, run_id)
 
     await run_in_threadpool(check)  # 404 before the stream starts
-    start = int(last_event_id) if last_event_id and last_event_id.isdigit() else after
+    # an id beyond any the database can hold: no event is newer
+    start = (
+        min(int(last_event_id), DB_INT_MAX) if last_event_id and last_event_id.isdigit() else after
+    )
 
     def fetch(last: int) -> tuple[list[EventRow], str]:
         with factory() as s:

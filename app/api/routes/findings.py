@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from app import runs as ops
 from app.api.deps import get_db
-from app.db.models import DayRow, RunRow, VehicleDayRow
+from app.db.models import DB_INT_MAX, DayRow, RunRow, VehicleDayRow
 from app.errors import InvalidInput
 from app.schemas.findings import FindingsOut
 from sim.findings import CHECKS, RunOutline, paper_findings
@@ -44,10 +44,16 @@ def _days_stored(db: Session, run: RunRow) -> int:
 @router.get("/findings", response_model=FindingsOut, summary="The paper's findings on runs")
 def get_findings(
     db: Db,
-    pe095: Annotated[int, Query(description="Run id: P_E 0.95, planned once a day.")],
-    pe05: Annotated[int, Query(description="Run id: P_E 0.5, planned once a day, same world.")],
+    pe095: Annotated[
+        int, Query(ge=0, le=DB_INT_MAX, description="Run id: P_E 0.95, planned once a day.")
+    ],
+    pe05: Annotated[
+        int,
+        Query(ge=0, le=DB_INT_MAX, description="Run id: P_E 0.5, planned once a day, same world."),
+    ],
     on_divergence: Annotated[
-        int | None, Query(description="Run id: P_E 0.5 with on_divergence, same world.")
+        int | None,
+        Query(ge=0, le=DB_INT_MAX, description="Run id: P_E 0.5 with on_divergence, same world."),
     ] = None,
 ) -> FindingsOut:
     """The checks of the paper's findings (day-1 count, rise, safety, faster rise, failure

@@ -8,7 +8,8 @@ from fastapi import APIRouter, Depends, Query, Response
 from sqlalchemy.orm import Session
 
 from app import runs as ops
-from app.api.deps import get_db, get_executor, get_settings
+from app.api.deps import PathInt, get_db, get_executor, get_settings
+from app.db.models import DB_INT_MAX
 from app.executor import RunExecutor
 from app.schemas.runs import RunCreate, RunExtend, RunOut, RunPage, RunStatus
 from app.settings import Settings
@@ -39,8 +40,8 @@ def list_runs(
     db: Db,
     settings: Cfg,
     status: RunStatus | None = None,
-    limit: Annotated[int, Query(ge=1)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=DB_INT_MAX)] = 50,
+    offset: Annotated[int, Query(ge=0, le=DB_INT_MAX)] = 0,
 ) -> RunPage:
     limit = min(limit, settings.page_size_max)
     rows, total = ops.list_runs(db, status, limit, offset)
@@ -48,12 +49,12 @@ def list_runs(
 
 
 @router.get("/{run_id}", response_model=RunOut, summary="A run: status, progress, timestamps")
-def get_run(run_id: int, db: Db) -> RunOut:
+def get_run(run_id: PathInt, db: Db) -> RunOut:
     return ops.run_out(ops.get_run(db, run_id))
 
 
 @router.post("/{run_id}/cancel", status_code=202, response_model=RunOut, summary="Cancel a run")
-def cancel_run(run_id: int, db: Db) -> RunOut:
+def cancel_run(run_id: PathInt, db: Db) -> RunOut:
     """A queued run stops at once; a running one after the day in progress."""
     run = ops.get_run(db, run_id)
     ops.cancel_run(db, run)
@@ -64,7 +65,7 @@ def cancel_run(run_id: int, db: Db) -> RunOut:
 
 @router.post("/{run_id}/extend", status_code=202, response_model=RunOut, summary="Add days")
 def extend_run(
-    run_id: int, body: RunExtend, response: Response, db: Db, settings: Cfg, pool: Pool
+    run_id: PathInt, body: RunExtend, response: Response, db: Db, settings: Cfg, pool: Pool
 ) -> RunOut:
     """Run ``days`` more days after the last one, learning on from the stored history."""
     run = ops.get_run(db, run_id)
@@ -77,7 +78,7 @@ def extend_run(
 
 
 @router.post("/{run_id}/resume", status_code=202, response_model=RunOut, summary="Resume a run")
-def resume_run(run_id: int, response: Response, db: Db, pool: Pool) -> RunOut:
+def resume_run(run_id: PathInt, response: Response, db: Db, pool: Pool) -> RunOut:
     """Go on from the last stored day of an interrupted, cancelled or failed run."""
     run = ops.get_run(db, run_id)
     ops.resume_run(db, run)
@@ -89,7 +90,7 @@ def resume_run(run_id: int, response: Response, db: Db, pool: Pool) -> RunOut:
 
 
 @router.delete("/{run_id}", status_code=204, summary="Delete a run and its history")
-def delete_run(run_id: int, db: Db) -> Response:
+def delete_run(run_id: PathInt, db: Db) -> Response:
     ops.delete_run(db, ops.get_run(db, run_id))
     db.commit()
     return Response(status_code=204)

@@ -15,8 +15,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from app import runs as ops
-from app.api.deps import get_db
-from app.db.models import PlanRow, TraceRow
+from app.api.deps import PathInt, get_db
+from app.db.models import DB_INT_MAX, PlanRow, TraceRow
 from app.db.store import TRACE_FIELDS, unpack_trace
 from app.errors import InvalidInput, NotFound
 from app.schemas.traces import TraceOut
@@ -55,15 +55,17 @@ def _col(a: np.ndarray) -> list[Any]:
     responses={200: {"model": TraceOut, "content": {"text/csv": {}}}},
 )
 def get_trace(
-    run_id: int,
-    day: int,
-    vehicle: int,
+    run_id: PathInt,
+    day: PathInt,
+    vehicle: PathInt,
     request: Request,
     db: Annotated[Session, Depends(get_db)],
     fields: Annotated[
         str | None, Query(description=f"Comma-separated subset of {', '.join(TRACE_FIELDS)}.")
     ] = None,
-    every: Annotated[int | None, Query(ge=1, description="Keep every n-th step.")] = None,
+    every: Annotated[
+        int | None, Query(ge=1, le=DB_INT_MAX, description="Keep every n-th step.")
+    ] = None,
     max_points: Annotated[
         int | None, Query(ge=2, le=1_000_000, description="Downsample to about this many rows.")
     ] = None,

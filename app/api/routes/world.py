@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends
 from sqlalchemy.orm import Session
 
 from app import runs as ops
-from app.api.deps import get_db
+from app.api.deps import PathInt, get_db
 from app.schemas.world import EdgeTruth, NodeOut, WorldOut
 from sim.world import WorldConfig, generate_world
 
@@ -16,7 +16,7 @@ router = APIRouter(prefix="/runs", tags=["world"])
 
 
 @router.get("/{run_id}/world", response_model=WorldOut, summary="The run's world")
-def get_world(run_id: int, db: Annotated[Session, Depends(get_db)]) -> WorldOut:
+def get_world(run_id: PathInt, db: Annotated[Session, Depends(get_db)]) -> WorldOut:
     """Nodes, and per edge the plant's α range and speed limit (regenerated from the seed)."""
     row = ops.get_run(db, run_id).world
     w = generate_world(WorldConfig.model_validate(row.config), row.seed)
