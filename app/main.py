@@ -41,7 +41,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 ids = mark_interrupted(s)
             if ids:
                 log.warning("runs %s were left active by a stopped server: interrupted", ids)
-        app.state.executor = RunExecutor(url, settings.run_workers, settings.sqlite_busy_timeout_ms)
+        app.state.executor = RunExecutor(
+            url,
+            settings.run_workers,
+            settings.sqlite_busy_timeout_ms,
+            nice=settings.run_worker_nice,
+        )
         app.state.executor.start()
         try:
             yield

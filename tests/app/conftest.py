@@ -26,9 +26,12 @@ def free_port() -> int:
 class Server:
     """``hierctl serve`` in a subprocess; ``stop`` ends it with SIGTERM (or SIGKILL: a crash)."""
 
-    def __init__(self, data_dir: Path, run_workers: int = 2) -> None:
+    def __init__(
+        self, data_dir: Path, run_workers: int = 2, env: dict[str, str] | None = None
+    ) -> None:
         self.data_dir = data_dir
         self.run_workers = run_workers
+        self.extra_env = env or {}
         self.proc: subprocess.Popen | None = None
         self.port = 0
 
@@ -39,6 +42,7 @@ class Server:
     def start(self, timeout: float = 60.0) -> Server:
         self.port = free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")}
+        env.update(self.extra_env)
         cmd = [
             sys.executable,
             "-m",

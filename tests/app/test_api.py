@@ -380,6 +380,26 @@ def test_a_continuation_killed_before_its_first_day_resumes(server, first_run) -
         assert again == kept
 
 
+def test_run_workers_get_the_configured_niceness(tmp_path) -> None:
+    import os
+    import sqlite3
+
+    srv = Server(tmp_path, run_workers=1, env={"HIERCTL_RUN_WORKER_NICE": "3"}).start()
+    try:
+        with srv.client() as c:
+            run_id = c.post("/runs", json={**SMALL, "days": 1}).json()["id"]
+            wait_for(c, run_id, lambda r: r["status"] != "queued")
+            with sqlite3.connect(tmp_path / "hierctl.db") as db:
+                (pid,) = db.execute(
+                    "SELECT worker_pid FROM runs WHERE id = ?", (run_id,)
+                ).fetchone()
+            server_nice = os.getpriority(os.PRIO_PROCESS, srv.proc.pid)
+            assert os.getpriority(os.PRIO_PROCESS, pid) == min(server_nice + 3, 19)
+            wait_for(c, run_id, finished)
+    finally:
+        srv.stop()
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
