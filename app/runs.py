@@ -150,8 +150,14 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
                 f"run {source.id} is {source.status}; continue from it once it has stopped",
                 "continue_from",
             )
+        if req.preset is not None and req.preset != source.preset:
+            raise InvalidInput(
+                f"a continuation runs on its source's config (preset {source.preset!r}); "
+                "leave preset out",
+                "preset",
+            )
         base = RunConfig.model_validate(source.config)
-        name = req.preset or source.preset
+        name = source.preset
     else:
         name = req.preset or "paper"
         try:

@@ -246,6 +246,8 @@ def test_continue_from_starts_where_the_other_ended(server, first_run, reference
         # another world cannot continue: 422 naming the field
         r = c.post("/runs", json={"continue_from": a, "seed": 2})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "continue_from"
+        r = c.post("/runs", json={"continue_from": a, "preset": "paper"})
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "preset"
 
 
 def test_extend_a_finished_run(server) -> None:

@@ -259,7 +259,10 @@ function formBody() {
   }
   const body = { preset: v("f-preset") || undefined, seed: num("f-seed"), days: num("f-days"),
     p_e: num("f-p_e"), replan: v("f-replan"), config };
-  if (v("f-continue")) body.continue_from = Number(v("f-continue"));
+  if (v("f-continue")) {
+    body.continue_from = Number(v("f-continue"));
+    delete body.preset; // a continuation runs on its source's config
+  }
   return body;
 }
 
