@@ -2,21 +2,51 @@
 
 from __future__ import annotations
 
-import math
+import contextlib
+import functools
+import io
+import re
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+import casadi as ca
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from controllers.dynamics import A_MAX, DELTA_MAX, DT
 
 LmpcBackend = Literal["rti", "ipopt"]
 QpSolver = Literal["qpoases", "osqp", "proxqp"]
+IpoptValue = float | int | str
+
+
+@functools.lru_cache(maxsize=64)
+def ipopt_rejects(options: tuple[tuple[str, IpoptValue], ...]) -> str | None:
+    """Why IPOPT rejects these options, None if it accepts them.
+
+    Builds a one-variable ``nlpsol`` with the options as the batch OCP and the LMPC pass them
+    (~3 ms; cached): CasADi checks the names and types and IPOPT the values when the solver
+    is created, so a bad option fails here and not at the first solve of a run. IPOPT prints
+    why it rejects a value; that text is captured (sys.stdout, briefly) for the message.
+    """
+    x = ca.SX.sym("x")
+    opts = {"print_time": False, "ipopt.sb": "yes", **{f"ipopt.{k}": v for k, v in options}}
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(said):
+            ca.nlpsol("ipopt_options_check", "ipopt", {"x": x, "f": x**2}, opts)
+    except RuntimeError as e:
+        printed = [ln.strip() for ln in said.getvalue().splitlines() if ln.strip()]
+        last = str(e).strip().splitlines()[-1]
+        if printed:  # 'Setting: "-3" is not a valid setting for Option: max_iter. Check ...'
+            return re.sub(r"^Setting: |\. Check the option documentation\.$", "", printed[0])
+        return re.sub(r"^\S+:\d+: ", "", last)  # '.../ipopt_interface.cpp:320: No such ...'
+
+    return None
 
 
 class Level0Settings(BaseModel):
     """Settings of SA0 and DM0. Every field is documented; defaults are the benchmarked choice."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     dt: float = Field(
         DT, gt=0, description="Euler sampling time of m̂0 and of the control loop [s]."
@@ -80,9 +110,10 @@ class Level0Settings(BaseModel):
     rti_first_iterations: int = Field(
         8, ge=1, le=50, description="SQP iterations at the first step of an edge (cold start)."
     )
-    ipopt_options: dict[str, float | int | str] = Field(
+    ipopt_options: dict[str, IpoptValue] = Field(
         default_factory=lambda: {"print_level": 0, "tol": 1e-6, "max_iter": 200},
-        description="Options passed to IPOPT (as 'ipopt.<name>') for the batch OCP and LMPC.",
+        description="Options passed to IPOPT (as 'ipopt.<name>') for the batch OCP and LMPC; "
+        "checked by IPOPT when the settings are validated (unknown names, bad values).",
     )
     batch_intervals: tuple[int, ...] = Field(
         (25, 50, 100, 200),
@@ -96,14 +127,24 @@ class Level0Settings(BaseModel):
         5000, ge=10, description="Safety cap on control steps of one traversal (experiments)."
     )
 
+    @field_validator("ipopt_options")
+    @classmethod
+    def _check_ipopt_options(cls, options: dict[str, IpoptValue]) -> dict[str, IpoptValue]:
+        for name in options:  # the culprit first, so the message names it
+            reason = ipopt_rejects(((name, options[name]),))
+            if reason is not None:
+                raise ValueError(f"IPOPT rejects {name} = {options[name]!r}: {reason}")
+        reason = ipopt_rejects(tuple(sorted(options.items())))
+        if reason is not None:
+            raise ValueError(f"IPOPT rejects them: {reason}")
+        return options
+
     @model_validator(mode="after")
     def _check(self) -> Level0Settings:
         if not self.batch_intervals or any(m < 5 for m in self.batch_intervals):
             raise ValueError("batch_intervals: need at least one interval count, each >= 5")
         if list(self.batch_intervals) != sorted(self.batch_intervals):
             raise ValueError("batch_intervals: must be increasing")
-        if not math.isfinite(self.dt):
-            raise ValueError("dt: must be finite")
         return self
 
     @property

@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field
 class Level1Settings(BaseModel):
     """Knobs of SA1 and DM1. Problem facts (battery, rate, limit, reserve) live in ProblemData."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     p_e: float = Field(
         0.95,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, Self
 
@@ -25,7 +26,7 @@ ReplanMode = Literal["never", "on_divergence"]
 class RunConfig(BaseModel):
     """One run: world, days, P_E, seed, re-planning mode, Level 0 and Level 1 settings."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     world: WorldConfig = Field(default_factory=WorldConfig, description="The example world.")
     days: int = Field(20, ge=1, le=1000, description="Days (iterations) to simulate.")
@@ -75,8 +76,15 @@ class RunConfig(BaseModel):
         """A validated copy with top-level fields replaced; ``world`` is a dict of overrides."""
         data = self.model_dump()
         world = changes.pop("world", None)
+        if isinstance(world, BaseModel):
+            world = world.model_dump()
         if world is not None:
-            data["world"] = {**data["world"], **dict(world)}
+            if not isinstance(world, Mapping):
+                raise ValueError(
+                    f"world: must be a table/object of WorldConfig fields, got "
+                    f"{type(world).__name__} {world!r}"
+                )
+            data["world"] = {**data["world"], **world}
         data.update(changes)
         return RunConfig.model_validate(data)
 

@@ -219,7 +219,7 @@ def vehicle_process(
         states, inputs = np.array(xs), np.array(us, dtype=float).reshape(-1, 2)
         fallbacks = agent.dm0.counters.total + fallbacks_before
         t0 = time.perf_counter()
-        if arrived:
+        if arrived and len(us) >= 1:  # (none: the node was within tolerance at departure)
             agent.end_edge(EdgeTrajectory(states, inputs))
         elif stranded and len(us) >= 2:
             # the data measured up to the strand still feed SA0; the last step is clipped at 0

@@ -32,6 +32,7 @@ class NodeKind(StrEnum):
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
+MIN_GRID_SIZE = 10.0  # [m]: see WorldConfig.grid_size
 
 
 class WorldConfig(BaseModel):
@@ -41,13 +42,18 @@ class WorldConfig(BaseModel):
     our calibrated choices where it is silent (``docs/world.md``).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     n_customers: int = Field(20, ge=1, le=200, description="Customer nodes D1..DL.")
     n_chargers: int = Field(2, ge=0, le=20, description="Charging stations.")
     n_vehicles: int = Field(2, ge=1, le=20, description="Fleet size M.")
-    grid_size: PositiveFloat = Field(
-        225.0, description="Side of the square [0, grid_size]^2 on which nodes are uniform [m]."
+    grid_size: float = Field(
+        225.0,
+        ge=MIN_GRID_SIZE,
+        description=f"Side of the square [0, grid_size]^2 on which nodes are uniform [m]; at "
+        f"least {MIN_GRID_SIZE:g} m (50 times Level 0's arrival tolerance of 0.2 m, the "
+        "braking distance from 10 m/s): on smaller grids many nodes lie within the tolerance "
+        "of each other (reached without a control step, such an edge teaches nothing).",
     )
     depot_at_center: bool = Field(
         False, description="Place the depot at the grid centre instead of uniformly at random."
@@ -56,7 +62,12 @@ class WorldConfig(BaseModel):
     alpha_max: float = Field(0.5, gt=0, description="Global upper limit of α_max,ij (eq. alpha).")
     v_min: PositiveFloat = Field(3.0, description="Lower limit of V_max,ij [m/s].")
     v_max: PositiveFloat = Field(10.0, description="Upper limit of V_max,ij [m/s].")
-    battery: PositiveFloat = Field(100.0, description="Full state of charge.")
+    battery: PositiveFloat = Field(
+        100.0,
+        le=100.0,
+        description="Full state of charge: the usable capacity in SOC units. SOC is in "
+        "[0, 100] in this plant (Level 0's SOC_ref too), so at most 100.",
+    )
     charge_rate: PositiveFloat = Field(3.0, description="Constant charging rate [SOC/s].")
     reserve: float = Field(0.0, ge=0, description="SOC the plan keeps at every node.")
     charging: ChargingRule = Field(

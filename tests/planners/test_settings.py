@@ -16,7 +16,16 @@ def test_defaults_documented() -> None:
 
 @pytest.mark.parametrize(
     "kw",
-    [{"p_e": 1.0}, {"p_e": 0.0}, {"soc_threshold": -1}, {"charge_policy": "x"}, {"bogus": 1}],
+    [
+        {"p_e": 1.0},
+        {"p_e": 0.0},
+        {"soc_threshold": -1},
+        {"charge_policy": "x"},
+        {"bogus": 1},
+        {"soc_threshold": float("inf")},
+        {"time_threshold": float("nan")},
+        {"model_change_threshold": float("inf")},
+    ],
 )
 def test_bad_values_rejected(kw: dict) -> None:
     with pytest.raises(ValidationError):

@@ -302,3 +302,16 @@ def test_divergence_at_the_final_depot_arrival_is_recorded_without_a_replan() ->
     plan, reasons = engine.on_arrival(0, EdgeObservation(0, 1, 0, 60.0, 60.0, 30.0, 70.0), [])
     assert "below SOC_ref" in reasons and "past k_ref" in reasons  # reported ...
     assert plan is None  # ... but there is nothing left to re-plan
+
+
+def test_a_node_within_the_arrival_tolerance_is_reached_without_a_step() -> None:
+    # 30 customers on a 10 m grid: nodes 11 and 14 lie 0.15 m apart (< node_tolerance 0.2 m)
+    cfg = WorldConfig(n_customers=30, n_chargers=0, grid_size=10.0, time_limit=1000.0)
+    world = generate_world(cfg, 0)
+    assert world.distances[11, 14] < Level0Settings().node_tolerance
+    stops = [Stop(0, 100.0, 0.0), Stop(11, 90.0, 10.0), Stop(14, 80.0, 20.0), Stop(0, 70.0, 30.0)]
+    _, _, vd, events = _one_vehicle(cfg, stops)
+    close = vd.traversals[1]
+    assert (close.from_node, close.to_node, close.executed_time) == (11, 14, 0.0)
+    assert close.arrived and vd.returned and vd.customers_served == 2
+    assert (events[1].time, events[1].energy) == (0.0, 0.0)  # SA1's sample of that edge

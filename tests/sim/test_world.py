@@ -59,6 +59,9 @@ def test_invalid_config_names_the_field() -> None:
         WorldConfig(alpha_min=0.6, alpha_max=0.5)
     with pytest.raises(ValidationError, match="unknown_key"):
         WorldConfig.model_validate({"unknown_key": 1})
+    with pytest.raises(ValidationError, match=r"battery\n.*less than or equal to 100"):
+        WorldConfig(battery=150.0)  # SOC is in [0, 100]: Level 0 would reject SOC_ref > 100
+    assert WorldConfig(battery=100.0).battery == 100.0
 
 
 def test_config_loads_from_json_and_toml(tmp_path) -> None:
