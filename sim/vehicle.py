@@ -178,6 +178,7 @@ def vehicle_process(
         bp = agent.begin_edge(edge, x.copy(), goal, soc_goal, v_max, max(budget, dt), origin)
         ctx.timers["level0"] += time.perf_counter() - t0
         depart, soc0, i0 = now(), float(x[SOC]), len(buf)
+        leg_start = depart  # when Level 0's step count k started (departure or last restart)
         xs, us = [x.copy()], []
         arrived = False
         rest, restarts, fallbacks_before = 0, 0, 0
@@ -195,7 +196,7 @@ def vehicle_process(
             ctx.timers["plant"] += t2 - t1
             if ctx.record_traces:
                 buf.add(now(), xs[-1], (float(u[0]), float(u[1])), edge,
-                        (pi0.arrival_step * dt + depart, pi0.soc_arrival))  # fmt: skip
+                        (leg_start + pi0.arrival_step * dt, pi0.soc_arrival))  # fmt: skip
             xs.append(x.copy())
             us.append(u)
             yield env.timeout(dt)
@@ -210,6 +211,7 @@ def vehicle_process(
                                  origin)  # fmt: skip
                 ctx.timers["level0"] += time.perf_counter() - t0
                 rest, restarts = 0, restarts + 1
+                leg_start = now()  # begin_edge counts π0's arrival_step from here
             if x[SOC] <= 0.0:
                 stranded = True
                 break

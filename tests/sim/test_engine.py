@@ -147,10 +147,11 @@ def _one_vehicle(
     stops: list[Stop],
     days_alpha: float | None = None,
     strands: list | None = None,
+    settings: Level0Settings | None = None,
 ):
     world = generate_world(world_cfg, 0)
     env = simpy.Environment()
-    agent = Level0Agent(Level0Settings())
+    agent = Level0Agent(settings or Level0Settings())
     alpha = np.full((world.n_nodes, world.n_nodes), days_alpha or 0.3)
     events = []
 
@@ -315,3 +316,18 @@ def test_a_node_within_the_arrival_tolerance_is_reached_without_a_step() -> None
     assert (close.from_node, close.to_node, close.executed_time) == (11, 14, 0.0)
     assert close.arrived and vd.returned and vd.customers_served == 2
     assert (events[1].time, events[1].energy) == (0.0, 0.0)  # SA1's sample of that edge
+
+
+def test_pi0_arrival_time_after_a_level0_restart_counts_from_the_restart() -> None:
+    # turning at 0.3 rad/s, the U-turn from the depot to node 1 keeps the vehicle at rest for
+    # longer than the stall test (3 s): the engine restarts Level 0 (begin_edge) mid-turn
+    cfg = WorldConfig(n_customers=2, n_chargers=0, grid_size=20.0, time_limit=1000.0)
+    stops = [Stop(0, 100.0, 0.0), Stop(1, 50.0, 100.0), Stop(0, 0.0, 200.0)]
+    _, _, vd, events = _one_vehicle(cfg, stops, settings=Level0Settings(delta_max=0.3))
+    tr, trace = vd.traversals[0], vd.trace
+    assert tr.restarts >= 1 and tr.arrived
+    rows = slice(tr.trace_start, tr.trace_end)
+    t, predicted = trace.t[rows], trace.pi0_arrival_time[rows]
+    # π0 predicts an arrival ahead of now, and at the last step the arrival that happened
+    assert np.all(predicted >= t - 1e-9)
+    assert predicted[-1] == pytest.approx(events[0].arrival_time, abs=2 * Level0Settings().dt)
