@@ -226,7 +226,7 @@ def vehicle_process(
         elif stranded and len(us) >= 2:
             # the data measured up to the strand still feed SA0; the last step is clipped at 0
             agent.end_edge(EdgeTrajectory(states[:-1], inputs[:-1]))
-        elif len(us) >= 1:
+        elif not stranded and len(us) >= 1:  # late: every step is a true measurement
             agent.end_edge(EdgeTrajectory(states, inputs))
         ctx.timers["level0"] += time.perf_counter() - t0
         traversals.append(
