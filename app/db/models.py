@@ -213,7 +213,7 @@ class EdgeBoundRow(Base):
     __tablename__ = "edge_bounds"
     __table_args__ = (
         UniqueConstraint("run_id", "day", "i", "j", name="uq_edge_bounds"),
-        Index("ix_edge_bounds_run_edge", "run_id", "i", "j"),
+        Index("ix_edge_bounds_run_edge_day", "run_id", "i", "j", "day"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)

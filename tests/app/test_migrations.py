@@ -12,6 +12,8 @@ from app.db.migrate import current, upgrade
 from app.db.models import Base
 from app.db.session import make_engine
 
+HEAD = "0002"
+
 
 def test_models_and_migrations_agree(tmp_path) -> None:
     url = f"sqlite:///{tmp_path / 'h.db'}"
@@ -28,10 +30,48 @@ def test_upgrade_is_idempotent_and_reports_the_head(tmp_path) -> None:
     assert current(url) is None
     upgrade(url)
     upgrade(url)
-    assert current(url) == "0001"
+    assert current(url) == HEAD
     tables = set(inspect(make_engine(url)).get_table_names())
     assert {"runs", "days", "plans", "plan_stops", "traces", "edge_observations"} <= tables
     assert {"edge_bounds", "events", "worlds", "vehicle_days"} <= tables
+
+
+def test_upgrading_a_stored_history_keeps_every_row(tmp_path) -> None:
+    """0001 → head on a database with a run's bounds: the rows stay, the new index serves."""
+    import sqlite3
+
+    path = tmp_path / "h.db"
+    url = f"sqlite:///{path}"
+    upgrade(url, "0001")
+    stamp = "'2026-01-01 00:00:00'"
+    with sqlite3.connect(path) as db:
+        db.execute(
+            "INSERT INTO worlds (id, key, seed, config, n_nodes, positions, kinds, created_at) "
+            f"VALUES (1, 'k', 0, '{{}}', 3, '[]', '[]', {stamp})"
+        )
+        db.execute(
+            "INSERT INTO runs (id, world_id, status, preset, seed, p_e, replan, config, "
+            "first_day, last_day, days_done, cancel_requested, created_at, updated_at) "
+            f"VALUES (1, 1, 'succeeded', 'paper', 0, 0.5, 'never', '{{}}', 1, 2, 2, 0, {stamp}, "
+            f"{stamp})"
+        )
+        db.executemany(
+            "INSERT INTO edge_bounds (run_id, day, i, j, count, time_lo, time_hi, energy_lo, "
+            "energy_hi) VALUES (1, ?, 0, ?, ?, 1.0, 2.0, 3.0, 4.0)",
+            [(d, j, d) for d in (0, 1, 2) for j in (1, 2)],
+        )
+    upgrade(url)
+    assert current(url) == HEAD
+    with sqlite3.connect(path) as db:
+        rows = db.execute("SELECT day, i, j, count FROM edge_bounds ORDER BY day, j").fetchall()
+        plan = " ".join(
+            str(r[-1])
+            for r in db.execute(
+                "EXPLAIN QUERY PLAN SELECT max(day) FROM edge_bounds WHERE run_id = 1 GROUP BY i, j"
+            )
+        )
+    assert rows == [(d, 0, j, d) for d in (0, 1, 2) for j in (1, 2)]
+    assert "ix_edge_bounds_run_edge_day" in plan
 
 
 def test_downgrade_removes_the_schema(tmp_path) -> None:
@@ -59,9 +99,9 @@ def test_db_upgrade_command(tmp_path) -> None:
     url = f"sqlite:///{tmp_path / 'cli.db'}"
     res = CliRunner().invoke(cli, ["db", "upgrade", "--database-url", url])
     assert res.exit_code == 0, res.output
-    assert "0001" in res.output
+    assert HEAD in res.output
     res = CliRunner().invoke(cli, ["db", "current", "--database-url", url])
-    assert res.output.strip() == "0001"
+    assert res.output.strip() == HEAD
 
 
 def test_default_database_is_a_file_in_the_data_dir(tmp_path, monkeypatch) -> None:

@@ -41,11 +41,25 @@ def list_edges(run_id: PathInt, db: Db) -> list[EdgeSummary]:
             .group_by(EdgeObservationRow.i, EdgeObservationRow.j)
         )
     )
-    latest: dict[tuple[int, int], EdgeBoundRow] = {}
-    for b in db.scalars(
-        select(EdgeBoundRow).where(EdgeBoundRow.run_id == run_id).order_by(EdgeBoundRow.day)
-    ):
-        latest[(b.i, b.j)] = b
+    # Only each edge's latest row: a long run stores one per edge and day
+    last_day = (
+        select(EdgeBoundRow.i, EdgeBoundRow.j, func.max(EdgeBoundRow.day).label("day"))
+        .where(EdgeBoundRow.run_id == run_id)
+        .group_by(EdgeBoundRow.i, EdgeBoundRow.j)
+        .subquery()
+    )
+    latest = {
+        (b.i, b.j): b
+        for b in db.scalars(
+            select(EdgeBoundRow).join(
+                last_day,
+                (EdgeBoundRow.run_id == run_id)
+                & (EdgeBoundRow.i == last_day.c.i)
+                & (EdgeBoundRow.j == last_day.c.j)
+                & (EdgeBoundRow.day == last_day.c.day),
+            )
+        )
+    }
     keys = sorted(set(counts) | set(latest))
     return [
         EdgeSummary(
