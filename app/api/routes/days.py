@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends
 from sqlalchemy import select
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session, defer, selectinload
 
 from app import runs as ops
 from app.api.deps import PathInt, get_db
@@ -27,6 +27,7 @@ def list_days(run_id: PathInt, db: Db) -> list[DaySummary]:
     for v in db.scalars(
         select(VehicleDayRow)
         .where(VehicleDayRow.run_id == run_id)
+        .options(defer(VehicleDayRow.visits), defer(VehicleDayRow.divergences))  # not served
         .order_by(VehicleDayRow.day, VehicleDayRow.vehicle)
     ):
         vds.setdefault(v.day, []).append(v)
