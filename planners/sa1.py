@@ -77,7 +77,8 @@ class SituationalAwareness1:
         self._progress: dict[int, int] = {}
 
     # ----- learning -------------------------------------------------------------------
-    def _key(self, i: int, j: int) -> tuple[int, int]:
+    def edge_key(self, i: int, j: int) -> tuple[int, int]:
+        """The edge a traversal i → j is a sample of: (i, j) if directed, else (min, max)."""
         return (i, j) if self.settings.directed else (min(i, j), max(i, j))
 
     def add_sample(self, i: int, j: int, time: float, energy: float) -> None:
@@ -86,11 +87,11 @@ class SituationalAwareness1:
             raise ValueError(f"edge ({i}, {j}): not an edge of {self.n} nodes")
         if not (np.isfinite(time) and np.isfinite(energy)) or time < 0 or energy < 0:
             raise ValueError(f"edge ({i}, {j}): sample (T={time}, E={energy}) must be finite, ≥ 0")
-        self._samples.setdefault(self._key(i, j), []).append((float(time), float(energy)))
+        self._samples.setdefault(self.edge_key(i, j), []).append((float(time), float(energy)))
         self._model = None
 
     def samples(self, i: int, j: int) -> list[tuple[float, float]]:
-        return list(self._samples.get(self._key(i, j), []))
+        return list(self._samples.get(self.edge_key(i, j), []))
 
     def model(self) -> EdgeBounds:
         """m̂1: eq. (pe) bounds of T and E on every edge (priors where n < 2)."""

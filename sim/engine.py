@@ -107,8 +107,11 @@ class Engine:
         self.timers["level1"] += time.perf_counter() - t0
 
     def _record_observation(self, vehicle: int, obs: EdgeObservation) -> None:
-        """Keep the sample SA1 learned in the run's per-edge history (results, service)."""
-        i, j = min(obs.from_node, obs.to_node), max(obs.from_node, obs.to_node)
+        """Keep the sample SA1 learned in the run's per-edge history (results, service).
+
+        Keyed like SA1's samples: the directed pair with ``level1.directed``, else (min, max).
+        """
+        i, j = self.sa1.edge_key(obs.from_node, obs.to_node)
         rec = self.edges.setdefault(f"{i}-{j}", EdgeLearning(i, j))
         rec.observations.append((self._day, vehicle, obs.time, obs.energy))
 

@@ -154,7 +154,7 @@ class DayResult:
 
 @dataclass
 class EdgeDayBounds:
-    """m̂1 of one (undirected) edge at the end of a day, eq. (pe)."""
+    """m̂1 of one edge (see EdgeLearning for directed edges) at the end of a day, eq. (pe)."""
 
     day: int
     count: int
@@ -178,7 +178,11 @@ class EdgeDayBounds:
 
 @dataclass
 class EdgeLearning:
-    """Per edge: every observation (T, E) with its day and vehicle, and the bounds by day."""
+    """Per edge: every observation (T, E) with its day and vehicle, and the bounds by day.
+
+    Keyed ``"i-j"`` with i < j (both directions are samples of one edge), or by the directed
+    pair i → j when Level 1 learns directed edges (``level1.directed``).
+    """
 
     i: int
     j: int

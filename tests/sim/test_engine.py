@@ -331,3 +331,16 @@ def test_pi0_arrival_time_after_a_level0_restart_counts_from_the_restart() -> No
     # π0 predicts an arrival ahead of now, and at the last step the arrival that happened
     assert np.all(predicted >= t - 1e-9)
     assert predicted[-1] == pytest.approx(events[0].arrival_time, abs=2 * Level0Settings().dt)
+
+
+def test_directed_learning_records_each_direction_with_its_own_bounds() -> None:
+    cfg = RunConfig(days=2, seed=1, world=SMALL, focus_edge=(0, 1), record_traces=False,
+                    level1={"directed": True})  # fmt: skip
+    res = run(cfg)
+    driven = {(t.from_node, t.to_node) for d in res.days for v in d.vehicles for t in v.traversals}
+    assert any(i > j for i, j in driven), "some edge is driven from its higher node"
+    assert {(rec.i, rec.j) for rec in res.edges.values()} == driven
+    for key, rec in res.edges.items():
+        assert key == f"{rec.i}-{rec.j}"
+        for b in rec.bounds:  # the bounds of day d are learned from that direction's samples
+            assert b.count == sum(1 for o in rec.observations if o[0] <= b.day)
