@@ -250,7 +250,10 @@ def extend_run(session: Session, run: RunRow, days: int, settings: Settings) -> 
         )
     if run.status in ACTIVE_STATUSES:
         raise Conflict(f"run {run.id} is {run.status}; extend it once it has stopped")
-    _requeue(session, run, "extend", last_day=run.last_day + days)
+    # the stored config says how many days the run has, as a fresh run's does
+    _requeue(
+        session, run, "extend", last_day=run.last_day + days, config={**run.config, "days": total}
+    )
 
 
 def resume_run(session: Session, run: RunRow) -> None:
@@ -287,7 +290,13 @@ def cancel_run(session: Session, run: RunRow) -> None:
 def delete_run(session: Session, run: RunRow) -> None:
     if run.status in ACTIVE_STATUSES:
         raise Conflict(f"run {run.id} is {run.status}; cancel it before deleting it")
-    session.execute(delete(RunRow).where(RunRow.id == run.id))
+    # guarded like a requeue: a resume committed since the check keeps the run
+    n = session.execute(
+        delete(RunRow).where(RunRow.id == run.id, RunRow.status.not_in(ACTIVE_STATUSES))
+    ).rowcount
+    if not n:
+        session.refresh(run)
+        raise Conflict(f"run {run.id} is {run.status}; cancel it before deleting it")
 
 
 def interrupt_dead_workers(session: Session, run_ids: Iterable[int]) -> list[int]:

@@ -260,6 +260,7 @@ def test_extend_a_finished_run(server) -> None:
         assert again.status_code == 409, "a queued or running run cannot be extended"
         run = wait_for(c, run_id, finished)
         assert run["status"] == "succeeded"
+        assert run["config"]["days"] == run["progress"]["days_total"] == 2
         assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2]
         ev = c.get(f"/runs/{run_id}/edges").json()
         assert all(e["latest"]["day"] == 2 for e in ev)
