@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 import typer
@@ -20,6 +22,24 @@ def _url(database_url: str | None) -> str:
     return database_url or Settings().url()
 
 
+@contextmanager
+def _clear_errors(url: str) -> Iterator[None]:
+    """A bad URL, an unreachable database or an unknown revision: a message, not a traceback."""
+    from alembic.util.exc import CommandError
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
+
+    try:
+        yield
+    except (ArgumentError, NoSuchModuleError) as e:
+        raise typer.BadParameter(f"not a usable SQLAlchemy URL {url!r}: {e}") from None
+    except ImportError as e:
+        raise typer.BadParameter(f"the database driver for {url!r} is not installed: {e}") from None
+    except OperationalError as e:
+        raise typer.BadParameter(f"cannot open the database {url!r}: {e.orig}") from None
+    except CommandError as e:
+        raise typer.BadParameter(str(e)) from None
+
+
 @db_cli.command("upgrade")
 def upgrade(
     revision: Annotated[str, typer.Argument(help="Target revision.")] = "head",
@@ -30,8 +50,9 @@ def upgrade(
     from app.db.migrate import upgrade as do_upgrade
 
     url = _url(database_url)
-    do_upgrade(url, revision)
-    typer.echo(f"database at revision {current(url)}")
+    with _clear_errors(url):
+        do_upgrade(url, revision)
+        typer.echo(f"database at revision {current(url)}")
 
 
 @db_cli.command("current")
@@ -39,4 +60,6 @@ def show_current(database_url: UrlOption = None) -> None:
     """Print the schema revision of the database."""
     from app.db.migrate import current
 
-    typer.echo(current(_url(database_url)) or "empty (run `hierctl db upgrade`)")
+    url = _url(database_url)
+    with _clear_errors(url):
+        typer.echo(current(url) or "empty (run `hierctl db upgrade`)")

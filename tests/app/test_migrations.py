@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect, text
@@ -102,6 +103,22 @@ def test_db_upgrade_command(tmp_path) -> None:
     assert HEAD in res.output
     res = CliRunner().invoke(cli, ["db", "current", "--database-url", url])
     assert res.output.strip() == HEAD
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["current", "--database-url", "bogus://"], "not a usable SQLAlchemy URL"),
+        (["upgrade", "nosuchrev"], "Can't locate revision"),
+        (["current", "--database-url", "sqlite:////nonexistent/dir/x.db"], "cannot open"),
+    ],
+)
+def test_db_command_errors_are_messages(tmp_path, args, says) -> None:
+    if "--database-url" not in args:
+        args = [*args, "--database-url", f"sqlite:///{tmp_path / 'h.db'}"]
+    res = CliRunner().invoke(cli, ["db", *args])
+    assert res.exit_code == 2, res.output
+    assert says in " ".join(res.output.split()) and "Traceback" not in res.output
 
 
 def test_default_database_is_a_file_in_the_data_dir(tmp_path, monkeypatch) -> None:
