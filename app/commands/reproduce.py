@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from app.commands.progress import progress
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs
 from sim.config import RunConfig
 from sim.findings import CHECKS, MARKS, RunOutline, paper_findings
@@ -67,11 +68,15 @@ def _across_seeds(cfgs: dict[tuple[int, str], RunConfig], jobs: int, out: Path) 
         # interrupt does not wait for the runs in flight
         with (
             mp.get_context("spawn").Pool(jobs) as pool,
-            typer.progressbar(length=len(tasks), label="runs", show_pos=True) as bar,
+            progress(len(tasks), "runs") as step,
         ):
             for key, outline in pool.imap_unordered(_outline, tasks):
                 outlines[key] = outline
-                bar.update(1)
+                first = outline.first_strand
+                step(
+                    f"seed {key[0]}, {key[1]}: {sum(outline.planned)} customers planned, "
+                    + (f"first strand on day {first}" if first else "no strand")
+                )
     except KeyboardInterrupt:
         typer.echo(f"interrupted after {len(outlines)} of {len(tasks)} runs; nothing written")
         raise typer.Exit(130) from None

@@ -8,6 +8,7 @@ from typing import Annotated, Any
 import typer
 from pydantic import ValidationError
 
+from app.commands.progress import progress
 from sim.config import RunConfig, validation_message
 from sim.presets import preset
 from sim.results import DayResult, RunResult, save_json, to_dict
@@ -33,10 +34,13 @@ def build_config(
 def run_with_progress(cfg: RunConfig, label: str = "days") -> RunResult:
     from sim.engine import Engine
 
-    with typer.progressbar(length=cfg.days, label=label, show_pos=True) as bar:
+    with progress(cfg.days, label) as step:
 
-        def tick(_: DayResult) -> None:
-            bar.update(1)
+        def tick(day: DayResult) -> None:
+            step(
+                f"day {day.day}, served {day.customers_served}/{day.customers_planned}"
+                + (f", {day.failures} failed" if day.failures else "")
+            )
 
         return Engine(cfg, tick).run()
 

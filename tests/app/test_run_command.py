@@ -22,6 +22,8 @@ def test_run_writes_results_and_figures(tmp_path) -> None:
                             "--out", str(out)])  # fmt: skip
     assert r.exit_code == 0, r.output
     assert "served/planned per vehicle" in r.output
+    # not a terminal: one progress line per day instead of a bar (a bar would print its label)
+    assert "days 1/1 (" in r.output and "day 1, served" in r.output
     data = json.loads((out / "results.json").read_text())
     assert len(data["days"]) == 1 and data["config"]["seed"] == 2
     for name in ("fig3_routes.png", "fig4_customers_soc.png", "fig5_edge_time_soc.png"):
@@ -77,6 +79,7 @@ def test_reproduce_across_seeds_gives_each_worlds_findings(tmp_path) -> None:
                             "--jobs", "2", "--out", str(out)])  # fmt: skip
     assert r.exit_code == 0, r.output
     assert "seeds passing (of 2)" in r.output
+    assert sum(f"runs {k}/4 (" in r.output for k in range(1, 5)) == 4  # a line per run
     many = json.loads((out / "findings.json").read_text())
     assert set(many["seeds"]) == {"0", "1"}
     assert many["passing"]["safe"] == sum(s["passed"]["safe"] for s in many["seeds"].values())
