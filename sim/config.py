@@ -14,7 +14,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from controllers.settings import Level0Settings
 from planners.settings import Level1Settings
@@ -47,11 +55,31 @@ class RunConfig(BaseModel):
         description="Overrides of Level 1 (SA1/DM1) settings except p_e, which is set above.",
     )
     focus_edge: tuple[int, int] = Field(
-        (0, 20), description="Directed edge (i, j) of the Fig. 5 plot of planned vs executed."
+        None,  # type: ignore[assignment]  # resolved by _default_focus_edge
+        validate_default=True,
+        description="Directed edge (i, j) of the Fig. 5 plot of planned vs executed; unset "
+        "(or None): (0, n_customers), from the depot to the last customer, (0, 20) in the "
+        "paper's world. Unset, it follows world overrides (with_overrides).",
     )
     record_traces: bool = Field(
         True, description="Keep the full per-step traces (t, z, y, θ, v, soc, a, δ, edge)."
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _none_is_unset(cls, data: Any) -> Any:
+        """focus_edge None = not set (the default follows the world)."""
+        if isinstance(data, dict) and "focus_edge" in data and data["focus_edge"] is None:
+            data = {k: v for k, v in data.items() if k != "focus_edge"}
+        return data
+
+    @field_validator("focus_edge", mode="before")
+    @classmethod
+    def _default_focus_edge(cls, value: Any, info: ValidationInfo) -> Any:
+        world = info.data.get("world")
+        if value is None and isinstance(world, WorldConfig):
+            return (0, world.n_customers)  # the depot and the last customer
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> Self:
@@ -73,8 +101,12 @@ class RunConfig(BaseModel):
         return Level1Settings(p_e=self.p_e, **self.level1)
 
     def with_overrides(self, **changes: Any) -> RunConfig:
-        """A validated copy with top-level fields replaced; ``world`` is a dict of overrides."""
-        data = self.model_dump()
+        """A validated copy with top-level fields replaced; ``world`` is a dict of overrides.
+
+        An unset ``focus_edge`` stays unset, so it follows the (new) world.
+        """
+        data = self.model_dump(exclude=None if "focus_edge" in self.model_fields_set
+                               else {"focus_edge"})  # fmt: skip
         world = changes.pop("world", None)
         if isinstance(world, BaseModel):
             world = world.model_dump()

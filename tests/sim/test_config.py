@@ -6,6 +6,7 @@ import pytest
 from pydantic import ValidationError
 
 from sim.config import RunConfig, validation_message
+from sim.presets import preset
 
 
 def _error(**changes: object) -> str:
@@ -65,3 +66,22 @@ def test_unknown_ipopt_options_are_rejected_at_config_time() -> None:
     assert _error(level0={"ipopt_options": {"x": 1}}) == (
         "level0.ipopt_options: IPOPT rejects x = 1: No such IPOPT option: x"
     )
+
+
+def test_focus_edge_defaults_to_the_depot_and_the_last_customer() -> None:
+    paper = preset("paper")
+    assert paper.focus_edge == (0, 20)  # the paper's Fig. 5 edge, as before
+    assert paper.model_dump(mode="json")["focus_edge"] == [0, 20]  # stored resolved
+    # a smaller world needs no focus_edge of its own
+    assert paper.with_overrides(world={"n_customers": 5}).focus_edge == (0, 5)
+    assert RunConfig(world={"n_customers": 3}).focus_edge == (0, 3)
+    assert RunConfig(focus_edge=None).focus_edge == (0, 20)
+    # an explicit edge is kept through world overrides, and still checked
+    mine = paper.with_overrides(focus_edge=(2, 1))
+    assert mine.with_overrides(world={"n_customers": 5}).focus_edge == (2, 1)
+    assert mine.with_overrides(focus_edge=None, world={"n_customers": 5}).focus_edge == (0, 5)
+    assert _error(world={"n_customers": 5}, focus_edge=(0, 20)) == (
+        "focus_edge: (0, 20) is not an edge of the 8-node world"
+    )
+    # a stored config (resolved) loads back to the same config
+    assert RunConfig.model_validate(paper.model_dump(mode="json")) == paper
