@@ -97,7 +97,11 @@ def run(
         str | None, typer.Option(help="Re-planning mode: never or on_divergence.")
     ] = None,
     focus_edge: Annotated[
-        str | None, typer.Option(help="Edge 'i,j' of the Fig. 5 plot (default 0,20).")
+        str | None,
+        typer.Option(
+            help="Edge 'i,j' of the Fig. 5 plot (default: the depot and the last customer, 0,20 "
+            "in the paper preset)."
+        ),
     ] = None,
     out: Annotated[Path, typer.Option(help="Output directory (results.json, PNGs).")] = Path(
         "out/run"

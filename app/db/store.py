@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -153,8 +153,12 @@ def store_day(
     result: DayResult,
     bounds: Iterable[tuple[int, int, EdgeDayBounds]],
     wall_s: float,
+    edge_key: Callable[[int, int], tuple[int, int]] = lambda i, j: (min(i, j), max(i, j)),
 ) -> None:
-    """Add every row of one finished day; ``bounds`` are (i, j, bounds) of the day's end."""
+    """Add every row of one finished day; ``bounds`` are (i, j, bounds) of the day's end.
+
+    ``edge_key`` names the edge a traversal samples (SA1's: undirected by default).
+    """
     day = result.day
     session.add(day_row(run_id, result, wall_s))
     for v in result.vehicles:
@@ -215,13 +219,14 @@ def store_day(
             )
         )
     for v, tr in observations_of_day(result):
+        i, j = edge_key(tr.from_node, tr.to_node)
         session.add(
             EdgeObservationRow(
                 run_id=run_id,
                 day=day,
                 vehicle=v.vehicle,
-                i=min(tr.from_node, tr.to_node),
-                j=max(tr.from_node, tr.to_node),
+                i=i,
+                j=j,
                 from_node=tr.from_node,
                 to_node=tr.to_node,
                 time=tr.executed_time,

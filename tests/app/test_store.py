@@ -17,13 +17,16 @@ from sim.engine import Engine
 SMALL = {"n_customers": 4, "n_chargers": 1, "grid_size": 100.0, "time_limit": 300.0}
 
 
-@pytest.fixture(scope="module")
-def stored(tmp_path_factory):
-    """Two real engine days, each written in one transaction."""
+@pytest.fixture(scope="module", params=[False, True], ids=["undirected", "directed"])
+def stored(tmp_path_factory, request):
+    """Two real engine days, each written in one transaction (SA1 edges undirected, then
+    directed: R_ij and R_ji learned apart, stored apart)."""
     url = f"sqlite:///{tmp_path_factory.mktemp('store') / 'h.db'}"
     upgrade(url)
     factory = make_session_factory(make_engine(url))
-    cfg = RunConfig(days=2, seed=1, world=SMALL, focus_edge=(0, 1))
+    cfg = RunConfig(
+        days=2, seed=1, world=SMALL, focus_edge=(0, 1), level1={"directed": request.param}
+    )
     with factory.begin() as s:
         w = WorldRow(key="k", seed=1, config={}, n_nodes=6, positions=[], kinds=[])
         s.add(w)
@@ -45,7 +48,7 @@ def stored(tmp_path_factory):
     for day in (1, 2):
         res = engine.run_day(day)
         with factory.begin() as s:
-            store.store_day(s, run_id, res, _bounds_rows(engine, day), 0.0)
+            store.store_day(s, run_id, res, _bounds_rows(engine, day), 0.0, engine.sa1.edge_key)
     return factory, run_id, engine
 
 

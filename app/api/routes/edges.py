@@ -76,14 +76,16 @@ def list_edges(run_id: PathInt, db: Db) -> list[EdgeSummary]:
 def get_edge(run_id: PathInt, i: PathInt, j: PathInt, db: Db) -> EdgeDetail:
     """Observations (T, E) with day and vehicle, and the bounds at the end of every day.
 
-    Edges are undirected (R_ij = R_ji): (i, j) and (j, i) name the same edge. A bounds row
+    Edges are undirected (R_ij = R_ji) unless the run's ``level1.directed``: then (i, j) and
+    (j, i) are two edges, else they name the same one. A bounds row
     of day ``first_day − 1`` is the model the run started from (inherited history).
     """
     run = ops.get_run(db, run_id)
     n = run.world.n_nodes
     if not (0 <= i < n and 0 <= j < n) or i == j:
         raise NotFound(f"({i}, {j}) is not an edge of the run's {n}-node world")
-    i, j = min(i, j), max(i, j)
+    if not run.config.get("level1", {}).get("directed", False):
+        i, j = min(i, j), max(i, j)
     obs = db.scalars(
         select(EdgeObservationRow)
         .where(
