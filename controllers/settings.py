@@ -6,6 +6,7 @@ import contextlib
 import functools
 import io
 import re
+import threading
 from typing import Literal
 
 import casadi as ca
@@ -16,6 +17,9 @@ from controllers.dynamics import A_MAX, DELTA_MAX, DT
 LmpcBackend = Literal["rti", "ipopt"]
 QpSolver = Literal["qpoases", "osqp", "proxqp"]
 IpoptValue = float | int | str
+
+
+_REDIRECT_LOCK = threading.Lock()
 
 
 @functools.lru_cache(maxsize=64)
@@ -31,7 +35,8 @@ def ipopt_rejects(options: tuple[tuple[str, IpoptValue], ...]) -> str | None:
     opts = {"print_time": False, "ipopt.sb": "yes", **{f"ipopt.{k}": v for k, v in options}}
     said = io.StringIO()
     try:
-        with contextlib.redirect_stdout(said):
+        # one at a time: two overlapping redirects would leave sys.stdout on a dead buffer
+        with _REDIRECT_LOCK, contextlib.redirect_stdout(said):
             ca.nlpsol("ipopt_options_check", "ipopt", {"x": x, "f": x**2}, opts)
     except RuntimeError as e:
         printed = [ln.strip() for ln in said.getvalue().splitlines() if ln.strip()]
