@@ -433,6 +433,11 @@ def test_cancel_and_delete(server) -> None:
         ({"config": {"world": {"n_customers": 61}}}, "config.world.n_customers"),
         ({"config": {"world": {"n_vehicles": 0}}}, "config.world.n_vehicles"),
         ({"config": {"world": {"colour": "red"}}}, "config.world.colour"),
+        # accepted before, then failed inside the worker
+        ({"config": {"world": {"grid_size": 0.001}}}, "config.world.grid_size"),
+        ({"config": {"world": {"battery": 150}}}, "config.world.battery"),
+        ({"config": {"level0": {"ipopt_options": {"x": 1}}}}, "config.level0.ipopt_options"),
+        ({"config": {"world": 5}}, "config.world"),
         ({"continue_from": 999999}, "continue_from"),
         ({"sneaky": 1}, "sneaky"),
     ],
