@@ -50,8 +50,9 @@ class RunExecutor:
         self._stop = threading.Event()
         self._watcher: threading.Thread | None = None
         self._pool: Pool | None = None
-        self.submitted: set[int] = set()
+        self._submitted: set[int] = set()
         self._lock = threading.Lock()
+        self._closed = False
 
     def start(self) -> None:
         if self._pool is None:
@@ -62,12 +63,25 @@ class RunExecutor:
             self._watcher = threading.Thread(target=self._watch, name="run-watchdog", daemon=True)
             self._watcher.start()
 
+    @property
+    def submitted(self) -> set[int]:
+        """Ids of the runs handed to this pool (a copy)."""
+        with self._lock:
+            return set(self._submitted)
+
     def submit(self, run_id: int) -> None:
-        """Queue run ``run_id`` (its row must be ``queued``); returns at once."""
+        """Queue run ``run_id`` (its row must be ``queued``); returns at once.
+
+        After :meth:`shutdown` the run stays ``queued``: the next server start marks it
+        interrupted, and it resumes from there (a new pool now would outlive the server).
+        """
+        with self._lock:
+            if self._closed:
+                log.warning("run %s: the server is shutting down; left queued", run_id)
+                return
+            self._submitted.add(run_id)
         self.start()
         assert self._pool is not None
-        with self._lock:
-            self.submitted.add(run_id)
         self._pool.apply_async(
             execute_run,
             (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
@@ -86,8 +100,7 @@ class RunExecutor:
             while not self._stop.wait(self.watch_s):
                 try:
                     with factory.begin() as s:
-                        with self._lock:
-                            ids = sorted(self.submitted)
+                        ids = sorted(self.submitted)
                         dead = interrupt_dead_workers(s, ids)
                     if dead:
                         log.error("runs %s: their worker process died; interrupted", dead)
@@ -98,6 +111,8 @@ class RunExecutor:
 
     def shutdown(self) -> None:
         """Stop the workers now; their runs are marked interrupted by the caller."""
+        with self._lock:
+            self._closed = True
         self._stop.set()
         if self._watcher is not None:
             self._watcher.join(timeout=10)
