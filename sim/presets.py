@@ -14,8 +14,15 @@ from sim.config import RunConfig
 _PRESETS: dict[str, dict[str, Any]] = {
     # The paper's experiment: 20 customers, 2 chargers, M = 2, 20 days, P_E = 0.95.
     "paper": {},
-    # A small world for smoke tests and quick looks: 6 customers, 1 charger, 3 days.
-    "small": {"days": 3, "world": {"n_customers": 6, "n_chargers": 1}, "focus_edge": (0, 1)},
+    # A small world for smoke tests and quick looks: 6 customers, 1 charger, 3 days. Grid
+    # and limit scaled down with it, so that both vehicles work and the count can rise (on
+    # the paper's 225 m / 160 s most of the 6 lie out of reach of the priors); seed 0 serves
+    # 4 customers on days 1-2 and 5 on day 3 (eq. (pe) needs two samples per edge).
+    "small": {
+        "days": 3,
+        "world": {"n_customers": 6, "n_chargers": 1, "grid_size": 120.0, "time_limit": 60.0},
+        "focus_edge": (0, 1),
+    },
 }
 
 

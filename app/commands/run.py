@@ -121,10 +121,15 @@ def run(
         {"days": days, "p_e": pe, "seed": seed, "replan": replan, "focus_edge": fe},
     )
     w = cfg.world
+
+    def count(n: int, what: str) -> str:
+        return f"{n} {what}{'' if n == 1 else 's'}"
+
     typer.echo(
-        f"{w.n_customers} customers, {w.n_chargers} chargers, {w.n_vehicles} vehicles on a "
-        f"{w.grid_size:g} m grid, time limit {w.time_limit:g} s; P_E {cfg.p_e:g}, seed "
-        f"{cfg.seed}, re-plan {cfg.replan}, {cfg.days} days"
+        f"{count(w.n_customers, 'customer')}, {count(w.n_chargers, 'charger')}, "
+        f"{count(w.n_vehicles, 'vehicle')} on a {w.grid_size:g} m grid, time limit "
+        f"{w.time_limit:g} s; P_E {cfg.p_e:g}, seed {cfg.seed}, re-plan {cfg.replan}, "
+        f"{count(cfg.days, 'day')}"
     )
     result = run_with_progress(cfg)
     typer.echo(day_table(result))
