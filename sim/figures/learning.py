@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
+from matplotlib.ticker import MaxNLocator
 
 
 def plot_runs(
@@ -35,6 +36,8 @@ def plot_runs(
                         label=f"{label}: out of charge")  # fmt: skip
     who = "fleet" if vehicle is None else f"vehicle {vehicle + 1}"
     ax1.set_ylabel(f"customers ({who})")
+    ax1.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts and days are whole
+    ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
     ax2.set_ylabel("lowest SOC of the day")
