@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +28,41 @@ def traversals_of(data: dict[str, Any], edge: tuple[int, int]) -> list[dict[str,
     return out
 
 
+def most_driven(data: dict[str, Any]) -> tuple[int, int] | None:
+    """The directed edge driven most often, preferring edges out of the depot (as the
+    paper's (0, 20)); ties go to the smaller pair. None if nothing was driven."""
+    kinds = data.get("world", {}).get("kinds", [])
+    depot = kinds.index("depot") if "depot" in kinds else 0
+    counts = Counter(
+        (tr["from_node"], tr["to_node"])
+        for d in data["days"]
+        for v in d["vehicles"]
+        for tr in v["traversals"]
+    )
+    if not counts:
+        return None
+    return min(counts, key=lambda e: (e[0] != depot, -counts[e], e))
+
+
+def shown_edge(data: dict[str, Any], edge: tuple[int, int]) -> tuple[int, int]:
+    """``edge`` if it was driven, else :func:`most_driven` (``edge`` if nothing was)."""
+    if traversals_of(data, edge):
+        return tuple(edge)
+    return most_driven(data) or tuple(edge)
+
+
 def plot(data: dict[str, Any], path: str | Path, edge: tuple[int, int] | None = None) -> Path:
-    edge = tuple(edge or data["config"]["focus_edge"])
+    """Fig. 5 on ``edge`` (default: the run's ``focus_edge``). If that edge was not driven,
+    the most driven edge out of the depot stands in, and the title says so."""
+    asked = tuple(edge or data["config"]["focus_edge"])
+    edge = shown_edge(data, asked)
     trs = traversals_of(data, edge)
+    note = ""
+    if edge != asked:
+        note = f"\n(the focus edge {asked} was not driven: the most driven edge from the depot)"
     fig, ax = plt.subplots(figsize=(8, 5))
     if not trs:
-        ax.text(0.5, 0.5, f"edge {edge} was not driven in this run", ha="center",
+        ax.text(0.5, 0.5, f"edge {edge}: no edge was driven in this run", ha="center",
                 transform=ax.transAxes)  # fmt: skip
     cmap = plt.get_cmap("viridis")
     for n, tr in enumerate(trs):
@@ -41,7 +71,7 @@ def plot(data: dict[str, Any], path: str | Path, edge: tuple[int, int] | None = 
         ax.plot(tr["plan_t"], tr["plan_soc"], "-", color=col, label=f"{lab} planned")
         if "exec_t" in tr:
             ax.plot(tr["exec_t"], tr["exec_soc"], "--", color=col)
-    ax.set_title(f"edge {edge}: planned π0 (solid) and executed (dashed) over the days")
+    ax.set_title(f"edge {edge}: planned π0 (solid) and executed (dashed) over the days{note}")
     ax.set_xlabel("time since departure [s]")
     ax.set_ylabel("SOC")
     ax.grid(alpha=0.3)
