@@ -26,6 +26,7 @@ from controllers.dynamics import NU, NX, SOC, THETA, Constraints, V, euler_step
 from controllers.settings import Level0Settings
 
 _SOC_OFF = -1e6  # soc_ref value that switches the SOC constraint off
+_RESAMPLE_PATH_TOL = 0.02  # m of path: how far below SOC_ref (× α̂) still counts as meeting it
 # IPOPT's defaults of the constraint violations it accepts at termination (SOC-% here)
 _IPOPT_VIOL_TOL = {"constr_viol_tol": 1e-4, "acceptable_constr_viol_tol": 1e-2}
 
@@ -159,17 +160,22 @@ class BatchOCP:
             if solver.stats()["success"]:
                 sol = np.asarray(out["x"]).ravel()
                 break
-            soc_violated = True  # retry without SOC_T >= SOC_ref
+            # retry without SOC_T >= SOC_ref (the delivered plan decides the flag below)
         solve_ms = (time.perf_counter() - t0) * 1e3
         if sol is None:
-            solver_failed, soc_violated = True, False
+            solver_failed = True
             sol = x_init
         t_star = float(sol[0])
         xs = sol[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
         if solver_failed:  # the guess ends at the goal at rest; keep it as the plan
             xs[-1, :2], xs[-1, V] = (length, 0.0), 0.0
         states, inputs = self.resample(t_star, xs, cons, alpha_hat)
-        soc_violated = soc_violated or states[-1, SOC] < soc_ref - 1e-6
+        # The flag says whether the *delivered* plan falls short of SOC_ref, beyond what
+        # resampling onto the dt grid moves its arrival (≤ α̂ × ~7 mm measured): a free solve
+        # that happens to meet SOC_ref is not a violation, a grid round-off neither
+        soc_violated = not solver_failed and (
+            states[-1, SOC] < soc_ref - alpha_hat * _RESAMPLE_PATH_TOL
+        )
         deadline_violated = time_budget is not None and t_star > time_budget + 1e-9
         return {
             "states": states,

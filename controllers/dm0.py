@@ -98,8 +98,9 @@ class DecisionMaker0:
                 f"{frame.length:.2f} m; one key per (directed) edge"
             )
         ss.length = frame.length
-        # SOC_ref out of reach: aim for the batch plan's arrival SOC (the best m̂0 can do)
-        soc_target = min(soc_ref, float(r["states"][-1, SOC])) if r["soc_violated"] else soc_ref
+        # SOC_ref out of reach: aim for the batch plan's arrival SOC (the best m̂0 can do);
+        # also when the plan meets SOC_ref only up to its dt-grid round-off
+        soc_target = min(soc_ref, float(r["states"][-1, SOC]))
         ss.prepare(
             batch_traj, s.ss_trajectories, s.horizon + s.ss_points, soc_target, alpha_hat, s.dt
         )

@@ -53,3 +53,16 @@ def test_soc_within_reach_is_not_prejudged() -> None:
     assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.0)
     assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.04)
     assert b.soc_out_of_reach(x0, 50.0, 0.5, 35.1)
+
+
+@pytest.mark.parametrize("theta0", [0.0, 1.5])
+def test_a_plan_that_meets_soc_ref_is_not_flagged(theta0: float) -> None:
+    """SOC_ref at exactly what the free minimum-time plan leaves: the solve with the row may
+    fail on round-off and the free retry is delivered, but it meets SOC_ref (up to the
+    dt-grid resampling), so it is no violation."""
+    b = BatchOCP()
+    x0 = np.array([0.0, 0.0, theta0, 0.0, 100.0])
+    free = b.solve(x0, 37.3, 8.0, 0.3, 0.0)
+    r = b.solve(x0, 37.3, 8.0, 0.3, float(free["states"][-1, 4]))
+    assert not r["solver_failed"] and not r["soc_violated"]
+    assert r["states"][-1, 4] >= free["states"][-1, 4] - 0.3 * 0.02
