@@ -30,7 +30,13 @@ _NN_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0])  # z [m], y [m], θ [rad], v [m/s]
 
 
 def shared_solvers(settings: Level0Settings) -> tuple[LMPC, BatchOCP]:
-    """Solvers are built once per settings and shared by all vehicles (they keep no state)."""
+    """Solvers are built once per settings and shared by all vehicles.
+
+    They keep only the QP's warm-start memory, reset at each departure (:meth:`LMPC.reset`);
+    the engine interleaves the vehicles step by step, so a traversal may start its QPs from
+    another vehicle's, which moves its inputs at round-off level (1.5e-9 measured), the same
+    way on every run of a seed.
+    """
     key = settings.model_dump_json()
     if key not in _SOLVERS:
         _SOLVERS[key] = (LMPC(settings), BatchOCP(settings))

@@ -168,7 +168,9 @@ class LMPC:
         solvers shared across vehicles and runs, that memory would make a traversal's numbers
         depend on whatever was solved before it (another vehicle, an earlier run in the same
         process, or nothing after a resume). A fresh QP Function per traversal (~1 ms) makes
-        every traversal a function of its own data only: same seed, same numbers.
+        a run a function of its seed alone: same seed, same numbers. (Within a run another
+        vehicle's departure in the middle of a traversal also resets it, which moves that
+        traversal's inputs at round-off level, 1.5e-9 measured, identically on every run.)
         """
         if self.settings.backend == "rti":
             self._build_step()

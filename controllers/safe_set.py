@@ -73,14 +73,15 @@ class SafeSet:
         dt: float,
     ) -> None:
         """Select the trajectories of this traversal: the batch plan, the latest closed-loop
-        trajectory, then the fastest others; repeat when there are fewer than ``n_traj``."""
+        trajectory, then the fastest others; pad with the batch plan when there are fewer than
+        ``n_traj``."""
         chosen = [batch]
         if self.trajectories:
             chosen.append(self.trajectories[-1])
             others = sorted(self.trajectories[:-1], key=lambda t: t.steps)
             chosen += others[: max(0, n_traj - 2)]
         while len(chosen) < n_traj:
-            chosen.append(chosen[len(chosen) % max(1, len(chosen))])
+            chosen.append(batch)
         self._active = [self._label(t, pad, soc_ref, alpha_hat, dt) for t in chosen[:n_traj]]
         ends = np.cumsum([a.states.shape[0] for a in self._active]).tolist()
         self._bounds = list(zip([0, *ends[:-1]], ends, strict=True))

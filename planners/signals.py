@@ -120,7 +120,9 @@ class PlanStatus:
     """π̂1,i: the states reached so far and the forecast of the rest of the plan.
 
     ``forecast`` are the predicted states x̄1(k+1|k), … at the remaining stops of the
-    plan under the current model m̂1 (upper bounds), keeping the planned charge times.
+    plan under the current model m̂1 (upper bounds), charging by the problem's rule
+    (:func:`planners.charging.charge_at`: with ``plan_soc`` up to the planned departure SOC,
+    so the charge times follow the actual SOC).
     """
 
     vehicle: int
