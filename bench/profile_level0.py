@@ -88,7 +88,7 @@ def _timed(cfg: RunConfig, label: str) -> float:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = res.timing
     trs = [tr for d in res.days for v in d.vehicles for tr in v.traversals]
-    pairs, rises, same, same_rises, checked, below = level0_checks(res, cfg)
+    pairs, rises, same, same_rises, checked, below, *_ = level0_checks(res, cfg)
     print(
         f"{label}wall {wall:.2f} s (CPU {cpu:.2f} s), Level 0 {t.level0_s:.2f} s "
         f"({100 * t.level0_s / t.wall_s:.0f} %), {t.control_steps} control steps, "
