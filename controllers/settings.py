@@ -10,7 +10,7 @@ import threading
 from typing import Literal
 
 import casadi as ca
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from controllers.dynamics import A_MAX, DELTA_MAX, DT
 
@@ -144,13 +144,15 @@ class Level0Settings(BaseModel):
             raise ValueError(f"IPOPT rejects them: {reason}")
         return options
 
-    @model_validator(mode="after")
-    def _check(self) -> Level0Settings:
-        if not self.batch_intervals or any(m < 5 for m in self.batch_intervals):
-            raise ValueError("batch_intervals: need at least one interval count, each >= 5")
-        if list(self.batch_intervals) != sorted(self.batch_intervals):
-            raise ValueError("batch_intervals: must be increasing")
-        return self
+    @field_validator("batch_intervals")
+    @classmethod
+    def _check_batch_intervals(cls, ms: tuple[int, ...]) -> tuple[int, ...]:
+        # a field validator, so the error's location names the field itself
+        if not ms or any(m < 5 for m in ms):
+            raise ValueError("need at least one interval count, each >= 5")
+        if list(ms) != sorted(ms):
+            raise ValueError("must be increasing")
+        return ms
 
     @property
     def ss_size(self) -> int:

@@ -438,6 +438,7 @@ def test_cancel_and_delete(server) -> None:
         ({"config": {"world": {"battery": 150}}}, "config.world.battery"),
         ({"config": {"level0": {"ipopt_options": {"x": 1}}}}, "config.level0.ipopt_options"),
         ({"config": {"world": 5}}, "config.world"),
+        ({"config": {"level0": {"batch_intervals": [3]}}}, "config.level0.batch_intervals"),
         ({"continue_from": 999999}, "continue_from"),
         ({"sneaky": 1}, "sneaky"),
     ],
