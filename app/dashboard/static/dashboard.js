@@ -108,6 +108,7 @@ function ramp(f) {
 }
 
 const fmt = (x, d = 1) => (x == null ? "—" : Number(x).toFixed(d));
+const count = (n, what) => `${n} ${what}${n === 1 ? "" : "s"}`;
 const runLabel = (r) => `#${r.id} ${r.preset} P<sub>E</sub> ${r.p_e}${r.replan === "never" ? "" : " re-plan"}`;
 
 // SOC axes: a flat series (a planned minimum of exactly 0 ± 1e-14) must not zoom to femto-%
@@ -422,7 +423,8 @@ function renderRunHead(first) {
   badge.className = `badge ${run.status}`;
   const w = state.world.config;
   $("run-meta").textContent = `${run.preset} · seed ${run.seed} · P_E ${run.p_e} · re-plan ${run.replan}`
-    + ` · ${w.n_customers} customers, ${w.n_chargers} chargers, ${w.n_vehicles} vehicles`
+    + ` · ${count(w.n_customers, "customer")}, ${count(w.n_chargers, "charger")}, `
+    + `${count(w.n_vehicles, "vehicle")}`
     + ` · day ${run.progress.days_done}/${run.progress.days_total}`
     + (run.continue_from ? ` · continues #${run.continue_from}` : "")
     + (run.error ? ` · error: ${run.error}` : "");
