@@ -249,6 +249,8 @@ def _execute(
         wall = time.perf_counter() - t0
         with factory.begin() as s:  # the day's one transaction
             _own(s, run_id, claim, days_done=day - first + 1)
-            store.store_day(s, run_id, result, _bounds_rows(engine, day), wall, engine.sa1.edge_key)
+            store.store_day(
+                s, run_id, result, _bounds_rows(engine, day), wall, engine.sa1.settings.directed
+            )
     _finish(factory, run_id, claim, "succeeded")
     return "succeeded"

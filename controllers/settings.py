@@ -135,14 +135,14 @@ class Level0Settings(BaseModel):
     @field_validator("ipopt_options")
     @classmethod
     def _check_ipopt_options(cls, options: dict[str, IpoptValue]) -> dict[str, IpoptValue]:
-        for name in options:  # the culprit first, so the message names it
-            reason = ipopt_rejects(((name, options[name]),))
-            if reason is not None:
-                raise ValueError(f"IPOPT rejects {name} = {options[name]!r}: {reason}")
         reason = ipopt_rejects(tuple(sorted(options.items())))
-        if reason is not None:
-            raise ValueError(f"IPOPT rejects them: {reason}")
-        return options
+        if reason is None:
+            return options
+        for name in options:  # rejected: name the culprit if one alone is
+            alone = ipopt_rejects(((name, options[name]),))
+            if alone is not None:
+                raise ValueError(f"IPOPT rejects {name} = {options[name]!r}: {alone}")
+        raise ValueError(f"IPOPT rejects them: {reason}")
 
     @field_validator("batch_intervals")
     @classmethod

@@ -29,6 +29,11 @@ from planners.signals import (
 )
 
 
+def edge_key(i: int, j: int, directed: bool = False) -> tuple[int, int]:
+    """The edge a traversal i → j is a sample of: (i, j) if directed, else (min, max)."""
+    return (i, j) if directed else (min(i, j), max(i, j))
+
+
 @dataclass(frozen=True)
 class Divergence:
     """How the vehicle diverges from its plan, and whether a re-plan is of any use.
@@ -78,8 +83,8 @@ class SituationalAwareness1:
 
     # ----- learning -------------------------------------------------------------------
     def edge_key(self, i: int, j: int) -> tuple[int, int]:
-        """The edge a traversal i → j is a sample of: (i, j) if directed, else (min, max)."""
-        return (i, j) if self.settings.directed else (min(i, j), max(i, j))
+        """:func:`edge_key` with this SA1's ``directed`` setting."""
+        return edge_key(i, j, self.settings.directed)
 
     def add_sample(self, i: int, j: int, time: float, energy: float) -> None:
         """Store one traversal's totals for edge (i, j)."""

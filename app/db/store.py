@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -26,6 +26,7 @@ from app.db.models import (
     TraceRow,
     VehicleDayRow,
 )
+from planners.sa1 import edge_key
 from sim.results import DayResult, EdgeDayBounds, Trace, Traversal, VehicleDay
 
 TRACE_FIELDS = (
@@ -153,11 +154,11 @@ def store_day(
     result: DayResult,
     bounds: Iterable[tuple[int, int, EdgeDayBounds]],
     wall_s: float,
-    edge_key: Callable[[int, int], tuple[int, int]] = lambda i, j: (min(i, j), max(i, j)),
+    directed: bool = False,
 ) -> None:
     """Add every row of one finished day; ``bounds`` are (i, j, bounds) of the day's end.
 
-    ``edge_key`` names the edge a traversal samples (SA1's: undirected by default).
+    ``directed``: SA1's ``level1.directed``, how observations are keyed (:func:`edge_key`).
     """
     day = result.day
     session.add(day_row(run_id, result, wall_s))
@@ -219,7 +220,7 @@ def store_day(
             )
         )
     for v, tr in observations_of_day(result):
-        i, j = edge_key(tr.from_node, tr.to_node)
+        i, j = edge_key(tr.from_node, tr.to_node, directed)
         session.add(
             EdgeObservationRow(
                 run_id=run_id,

@@ -48,7 +48,7 @@ def stored(tmp_path_factory, request):
     for day in (1, 2):
         res = engine.run_day(day)
         with factory.begin() as s:
-            store.store_day(s, run_id, res, _bounds_rows(engine, day), 0.0, engine.sa1.edge_key)
+            store.store_day(s, run_id, res, _bounds_rows(engine, day), 0.0, request.param)
     return factory, run_id, engine
 
 

@@ -13,6 +13,8 @@ from app.api.deps import PathInt, get_db
 from app.db.models import EdgeBoundRow, EdgeObservationRow
 from app.errors import NotFound
 from app.schemas.edges import BoundsOut, EdgeDetail, EdgeSummary, ObservationOut
+from planners.sa1 import edge_key
+from sim.config import RunConfig
 
 router = APIRouter(prefix="/runs", tags=["edges"])
 Db = Annotated[Session, Depends(get_db)]
@@ -84,8 +86,7 @@ def get_edge(run_id: PathInt, i: PathInt, j: PathInt, db: Db) -> EdgeDetail:
     n = run.world.n_nodes
     if not (0 <= i < n and 0 <= j < n) or i == j:
         raise NotFound(f"({i}, {j}) is not an edge of the run's {n}-node world")
-    if not run.config.get("level1", {}).get("directed", False):
-        i, j = min(i, j), max(i, j)
+    i, j = edge_key(i, j, RunConfig.model_validate(run.config).level1_settings().directed)
     obs = db.scalars(
         select(EdgeObservationRow)
         .where(
