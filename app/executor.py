@@ -13,11 +13,17 @@ import logging
 import multiprocessing as mp
 import os
 import threading
-from multiprocessing.pool import Pool
+import time
+from multiprocessing.pool import AsyncResult, Pool
+
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.orm import Session
 
 from app.db.session import make_engine, make_session_factory
 from app.runner import execute_run
-from app.runs import interrupt_dead_workers
+from app.runs import interrupt_dead_workers, interrupt_unrecorded, run_status
+
+RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim failed
 
 log = logging.getLogger("hierctl.executor")
 
@@ -27,6 +33,12 @@ def _init_worker(nice: int) -> None:
     if nice and hasattr(os, "nice"):
         os.nice(nice)
     import sim.engine  # noqa: F401
+
+
+def _reason(exc: BaseException) -> str:
+    """One line for a log or a run's error: the driver's message, without SQLAlchemy's SQL."""
+    orig = getattr(exc, "orig", None)
+    return f"{type(orig or exc).__name__}: {orig or exc}".splitlines()[0]
 
 
 class RunExecutor:
@@ -51,6 +63,8 @@ class RunExecutor:
         self._watcher: threading.Thread | None = None
         self._pool: Pool | None = None
         self._submitted: set[int] = set()
+        self._tasks: dict[int, AsyncResult] = {}  # the latest task of each run, until settled
+        self._retries: dict[int, tuple[int, float]] = {}  # run: (claims failed, next try at)
         self._lock = threading.Lock()
         self._closed = False
 
@@ -80,16 +94,24 @@ class RunExecutor:
                 log.warning("run %s: the server is shutting down; left queued", run_id)
                 return
             self._submitted.add(run_id)
+            self._retries.pop(run_id, None)
+        self._dispatch(run_id)
+
+    def _dispatch(self, run_id: int) -> None:
         self.start()
         assert self._pool is not None
-        self._pool.apply_async(
+        task = self._pool.apply_async(
             execute_run,
             (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
-            error_callback=lambda e: log.error("run %s: worker error: %s", run_id, e),
+            error_callback=lambda e: log.error("run %s: worker error: %s", run_id, _reason(e)),
         )
+        with self._lock:
+            self._tasks[run_id] = task
 
     def _watch(self) -> None:
-        """Every ``watch_s``: runs whose worker process died become interrupted.
+        """Every ``watch_s``: runs whose worker process died become interrupted, and runs whose
+        task ended in an exception the worker could not record are settled (see
+        :meth:`_settle_failed_tasks`).
 
         The pool replaces a dead worker but never reports its task; without this the run
         would stay ``running`` until the next restart.
@@ -104,10 +126,71 @@ class RunExecutor:
                         dead = interrupt_dead_workers(s, ids)
                     if dead:
                         log.error("runs %s: their worker process died; interrupted", dead)
-                except Exception:  # keep watching through a transient database error
+                    with factory.begin() as s:
+                        self._settle_failed_tasks(s)
+                except OperationalError as e:  # e.g. locked by another writer: next tick
+                    log.warning("run watchdog: database unavailable (%s); retrying", _reason(e))
+                except Exception:  # keep watching through any other transient error
                     log.exception("run watchdog")
         finally:
             db.dispose()
+
+    def _failed_tasks(self) -> dict[int, BaseException]:
+        """Tasks that ended in an exception (the worker returns normally otherwise); tasks that
+        returned are forgotten."""
+        failed = {}
+        with self._lock:
+            for run_id, task in list(self._tasks.items()):
+                if not task.ready():
+                    continue
+                try:
+                    task.get(0)
+                except Exception as e:
+                    failed[run_id] = e
+                else:
+                    del self._tasks[run_id]
+        return failed
+
+    def _settle_failed_tasks(self, s: Session) -> None:
+        """A task raises only when the worker could not write to the database (e.g. SQLite
+        locked beyond the busy timeout by another process). Then either its claim failed and
+        the run is still ``queued``: claim it again, waiting ``watch_s`` × 2^attempts (at most
+        :data:`RETRY_MAX_S`) so it starts once the database is free; or the run failed to
+        record its end and is still ``running`` with no worker: mark it interrupted (it
+        resumes from its last stored day). Nothing stored is lost either way."""
+        now = time.monotonic()
+        for run_id, exc in self._failed_tasks().items():
+            status = run_status(s, run_id)
+            if status == "queued":
+                with self._lock:
+                    attempts, due = self._retries.get(run_id, (0, 0.0))
+                    if not due:  # first seen failed: schedule the next claim
+                        wait = min(RETRY_MAX_S, self.watch_s * 2**attempts)
+                        self._retries[run_id] = (attempts + 1, now + wait)
+                        log.warning(
+                            "run %s: its claim failed (%s); claiming again in %.0f s",
+                            run_id,
+                            _reason(exc),
+                            wait,
+                        )
+                        continue
+                    if now < due:
+                        continue
+                    self._retries[run_id] = (attempts, 0.0)
+                    del self._tasks[run_id]
+                self._dispatch(run_id)
+            elif status == "running":
+                interrupt_unrecorded(s, run_id, _reason(exc))
+                log.error(
+                    "run %s: its worker could not write to the database (%s); interrupted",
+                    run_id,
+                    _reason(exc),
+                )
+                with self._lock:
+                    del self._tasks[run_id]
+            else:  # deleted, or ended since (cancelled while queued, ...)
+                with self._lock:
+                    del self._tasks[run_id]
 
     def shutdown(self) -> None:
         """Stop the workers now; their runs are marked interrupted by the caller."""

@@ -18,6 +18,7 @@ from collections.abc import Iterable
 
 import numpy as np
 from sqlalchemy import delete, select, update
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import store
@@ -173,6 +174,10 @@ def execute_run(
             return _execute(factory, run_id, claim, parent_pid)
         except Stop:
             return "stopped"
+        except OperationalError:
+            # the database, not the run, failed (e.g. locked beyond the busy timeout): the
+            # executor's watchdog marks the run interrupted, resumable from its last day
+            raise
         except Exception as e:
             msg = f"{type(e).__name__}: {e}"
             tb = traceback.format_exc(limit=8)

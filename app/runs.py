@@ -340,6 +340,37 @@ def interrupt_dead_workers(session: Session, run_ids: Iterable[int]) -> list[int
     return dead
 
 
+def run_status(session: Session, run_id: int) -> str | None:
+    """The run's status, None if it does not exist."""
+    return session.scalar(select(RunRow.status).where(RunRow.id == run_id))
+
+
+def interrupt_unrecorded(session: Session, run_id: int, reason: str) -> bool:
+    """A running run whose worker returned without recording its end (its last write failed)
+    → interrupted, resumable from its last stored day. Only for a run of this server's pool
+    whose task has ended: then no worker holds it (a claim needs a queued run)."""
+    n = session.execute(
+        update(RunRow)
+        .where(RunRow.id == run_id, RunRow.status == "running")
+        .values(
+            status="interrupted",
+            claim=None,
+            cancel_requested=False,
+            error=f"the worker could not record the run's progress ({reason}); POST .../resume",
+        )
+    ).rowcount
+    if n:
+        session.add(
+            EventRow(
+                run_id=run_id,
+                kind="run_finished",
+                day=None,
+                data={"status": "interrupted", "reason": "database write failed"},
+            )
+        )
+    return bool(n)
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

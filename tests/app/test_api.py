@@ -403,6 +403,51 @@ def test_run_workers_get_the_configured_niceness(tmp_path) -> None:
         srv.stop()
 
 
+def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
+    """Another process holds SQLite's write lock past the busy timeout: the running run's
+    next day cannot be written, and the queued run behind it cannot be claimed. The first
+    becomes interrupted with its stored days kept (and resumes); the second is claimed again
+    once the database is free. Before, the first stayed `running` and the second `queued`
+    until the server restarted."""
+    import sqlite3
+    import time
+
+    db_path = tmp_path / "hierctl.db"
+    env = {"HIERCTL_SQLITE_BUSY_TIMEOUT_MS": "300"}
+    srv = Server(tmp_path, run_workers=1, env=env).start()
+    try:
+        with srv.client() as c:
+            a = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
+            wait_for(c, a, lambda r: r["progress"]["days_done"] >= 1)
+            b = c.post("/runs", json={**SMALL, "days": 1}).json()["id"]  # waits for the worker
+            lock = sqlite3.connect(db_path, isolation_level=None)
+            lock.execute("BEGIN IMMEDIATE")  # the write lock, as another writer would hold it
+            try:
+                time.sleep(5.0)  # a's next day (~0.5 s each) fails, then b's claim
+                held = c.get(f"/runs/{a}/days").json()  # reads still work (WAL)
+                assert c.get(f"/runs/{b}").json()["status"] == "queued"
+            finally:
+                lock.rollback()
+                lock.close()
+            run_a = wait_for(c, a, finished, timeout=30)
+            if run_a["status"] == "succeeded":
+                pytest.skip("the run finished before the lock was taken")
+            assert run_a["status"] == "interrupted", run_a
+            assert run_a["progress"]["days_done"] == len(held)
+            assert "database is locked" in run_a["error"]
+            assert [d["day"] for d in held] == list(range(1, len(held) + 1)) and held
+            run_b = wait_for(c, b, finished, timeout=120)
+            assert run_b["status"] == "succeeded", run_b["error"]
+            assert c.post(f"/runs/{a}/resume").status_code == 202
+            run_a = wait_for(c, a, finished)
+            assert run_a["status"] == "succeeded", run_a["error"]
+            assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == list(range(1, 21))
+        log = next(tmp_path.glob("server-*.log")).read_text()
+        assert f"run {b}: its claim failed" in log
+    finally:
+        srv.stop()
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
