@@ -101,6 +101,12 @@ def test_event_stream_follows_a_run_to_its_end(server) -> None:
         # resuming after an event id sends only the later ones
         later = _events(c, run_id, after=ids[-3])
         assert [d["id"] for _, d in later] == ids[-2:]
+        # joining with the last events only (a dashboard opening a long run)
+        assert [d["id"] for _, d in _events(c, run_id, tail=2)] == ids[-2:]
+        assert _events(c, run_id, tail=0) == []
+        assert [d["id"] for _, d in _events(c, run_id, tail=1000)] == ids
+        r = c.get(f"/runs/{run_id}/events", params={"tail": 1, "after": ids[0]})
+        assert r.status_code == 422 and r.json()["errors"][0]["field"] == "tail"
 
 
 def test_two_runs_write_at_once(server) -> None:

@@ -2,8 +2,10 @@
 
 Events are rows written by the worker in the same transaction as the day they belong to, so a
 day's arrivals, re-plans and failures arrive together when the day is committed. The stream
-polls the table; ``Last-Event-ID`` (or ``after``) resumes it; it ends once the run has
-stopped and every event was sent (``follow=false``: send what is stored and end).
+polls the table; ``Last-Event-ID`` (or ``after``) resumes it, ``tail=N`` joins it with only
+the last N stored events (a dashboard opening a long run need not replay its history); it ends
+once the run has stopped and every event was sent (``follow=false``: send what is stored and
+end).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from starlette.concurrency import run_in_threadpool
 from app import runs as ops
 from app.api.deps import PathInt, get_settings
 from app.db.models import ACTIVE_STATUSES, DB_INT_MAX, EventRow, RunRow
+from app.errors import InvalidInput
 from app.settings import Settings
 
 router = APIRouter(prefix="/runs", tags=["events"])
@@ -47,19 +50,43 @@ async def events(
     after: Annotated[
         int, Query(ge=0, le=DB_INT_MAX, description="Send events with a larger id.")
     ] = 0,
+    tail: Annotated[
+        int | None,
+        Query(
+            ge=0,
+            le=1000,
+            description="Start with only the last `tail` stored events (0: only new ones); "
+            "instead of `after`.",
+        ),
+    ] = None,
     follow: Annotated[bool, Query(description="Keep streaming while the run is active.")] = True,
     last_event_id: Annotated[str | None, Header()] = None,
 ) -> StreamingResponse:
     factory = request.app.state.session_factory
+    if tail is not None and after:
+        raise InvalidInput("give `after` or `tail`, not both", field="tail")
 
-    def check() -> None:
+    def begin() -> int:
+        """The id after which the stream starts (404 before the stream starts)."""
         with factory() as s:
             ops.get_run(s, run_id)
+            if tail is None:
+                return after
+            # the newest event not sent: the (tail + 1)-th newest, none if fewer are stored
+            older = s.scalar(
+                select(EventRow.id)
+                .where(EventRow.run_id == run_id)
+                .order_by(EventRow.id.desc())
+                .offset(tail)
+                .limit(1)
+            )
+            return older or 0
 
-    await run_in_threadpool(check)  # 404 before the stream starts
+    begun = await run_in_threadpool(begin)
+    # a reconnecting EventSource sends Last-Event-ID: it resumes there, whatever the query;
     # an id beyond any the database can hold: no event is newer
     start = (
-        min(int(last_event_id), DB_INT_MAX) if last_event_id and last_event_id.isdigit() else after
+        min(int(last_event_id), DB_INT_MAX) if last_event_id and last_event_id.isdigit() else begun
     )
 
     def fetch(last: int) -> tuple[list[EventRow], str]:

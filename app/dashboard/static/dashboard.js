@@ -354,7 +354,8 @@ function closeEvents() {
 function followEvents(run) {
   if (!ACTIVE.has(run.status)) { closeEvents(); return; }
   if (state.events) return;
-  const es = new EventSource(`${API}/runs/${run.id}/events`);
+  // join with the latest event only: the page already shows the stored days
+  const es = new EventSource(`${API}/runs/${run.id}/events?tail=1`);
   state.events = es;
   const live = $("run-live");
   const on = (kind, fn) => es.addEventListener(kind, (m) => {
@@ -372,7 +373,8 @@ function followEvents(run) {
     refreshRun().catch(report);
   });
   on("run_finished", (d) => {
-    // an extended or resumed run replays the run_finished of its earlier part: the stream
+    // the latest stored event may be the run_finished of an earlier part (an extended or
+    // resumed run that has not started its new days yet): the stream
     // is closed by loadRun once the run itself is no longer active
     live.textContent = `run ${d.status || "finished"}`;
     refreshRun().catch(report);
