@@ -98,6 +98,8 @@ class RunExecutor:
         self._dispatch(run_id)
 
     def _dispatch(self, run_id: int) -> None:
+        if self._closed:  # a retry from the watchdog while the server stops: stays queued
+            return
         self.start()
         assert self._pool is not None
         task = self._pool.apply_async(
