@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 from multiprocessing.pool import AsyncResult, Pool
@@ -28,8 +29,21 @@ RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim faile
 log = logging.getLogger("hierctl.executor")
 
 
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def _init_worker(nice: int) -> None:
-    """Lower the worker's CPU priority (the API threads come first), import the engine once."""
+    """Lower the worker's CPU priority (the API threads come first), import the engine once.
+
+    SIGTERM unwinds the worker instead of killing it outright. An idle worker waits for its
+    next task holding the pool's shared queue lock; killed there (a SIGTERM to the server's
+    whole process group, as `kill -- -PGID` or a service manager sends it), it never releases
+    the lock, the replacement worker blocks on it and ``Pool.terminate`` waits for it forever:
+    the server hung at shutdown. Unwinding releases the lock; a run it was executing stays
+    ``running`` with a dead pid and is marked interrupted like any other lost worker.
+    """
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     if nice and hasattr(os, "nice"):
         os.nice(nice)
     import sim.engine  # noqa: F401

@@ -27,11 +27,16 @@ class Server:
     """``hierctl serve`` in a subprocess; ``stop`` ends it with SIGTERM (or SIGKILL: a crash)."""
 
     def __init__(
-        self, data_dir: Path, run_workers: int = 2, env: dict[str, str] | None = None
+        self,
+        data_dir: Path,
+        run_workers: int = 2,
+        env: dict[str, str] | None = None,
+        new_session: bool = False,
     ) -> None:
         self.data_dir = data_dir
         self.run_workers = run_workers
         self.extra_env = env or {}
+        self.new_session = new_session  # its own process group: signal it with os.killpg
         self.proc: subprocess.Popen | None = None
         self.port = 0
 
@@ -58,7 +63,9 @@ class Server:
             "warning",
         ]
         log = open(self.data_dir / f"server-{self.port}.log", "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=log)
+        self.proc = subprocess.Popen(
+            cmd, cwd=ROOT, env=env, stdout=log, stderr=log, start_new_session=self.new_session
+        )
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
             if self.proc.poll() is not None:

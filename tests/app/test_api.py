@@ -454,6 +454,32 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
         srv.stop()
 
 
+def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
+    """`kill -- -PGID` (or a service manager) signals the server and its run workers at once.
+    An idle worker killed while it waits for a task held the pool's queue lock for good, and
+    the server then hung at shutdown; busy or idle, it must exit, and its runs resume."""
+    import os
+
+    srv = Server(tmp_path, run_workers=2, new_session=True)
+    try:
+        for active in (True, False):
+            srv.start()
+            with srv.client() as c:
+                if active:  # one worker busy, the other idle
+                    run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
+                    wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
+                else:
+                    assert c.get(f"/runs/{run_id}").json()["status"] == "interrupted"
+            os.killpg(srv.proc.pid, signal.SIGTERM)
+            # hung forever before; uvicorn re-raises the signal once it has shut down
+            assert srv.proc.wait(timeout=30) in (0, -signal.SIGTERM)
+            srv.proc = None
+    finally:
+        if srv.proc is not None:
+            os.killpg(srv.proc.pid, signal.SIGKILL)
+        srv.stop()
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
