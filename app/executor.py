@@ -25,6 +25,7 @@ from app.runner import execute_run
 from app.runs import interrupt_dead_workers, interrupt_unrecorded, run_status
 
 RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim failed
+TERMINATE_TIMEOUT_S = 10.0  # how long shutdown waits for the pool to stop before killing it
 
 log = logging.getLogger("hierctl.executor")
 
@@ -217,7 +218,16 @@ class RunExecutor:
             self._watcher.join(timeout=10)
             self._watcher = None
         if self._pool is not None:
-            self._pool.close()
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+            pool, self._pool = self._pool, None
+            pool.close()
+            stopper = threading.Thread(target=lambda: (pool.terminate(), pool.join()), daemon=True)
+            stopper.start()
+            stopper.join(TERMINATE_TIMEOUT_S)
+            if stopper.is_alive():
+                # a worker SIGKILLed while idle (the OOM killer) died holding the pool's queue
+                # lock: terminate() waits for it forever. Kill the workers so the server exits
+                log.error(
+                    "run workers did not stop within %.0f s; killing them", TERMINATE_TIMEOUT_S
+                )
+                for child in mp.active_children():
+                    child.kill()

@@ -480,6 +480,31 @@ def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
         srv.stop()
 
 
+def test_an_idle_worker_killed_outright_does_not_hang_the_shutdown(tmp_path) -> None:
+    """SIGKILL (the OOM killer) leaves no way to unwind: an idle worker may die holding the
+    pool's queue lock, and Pool.terminate then waits for it forever. The server kills its
+    workers after a timeout and exits. (Whether the lock was held depends on the moment of
+    the kill: before the timeout, the server hung in 1 of 4 manual tries, so this test catches
+    a regression only some of the time.)"""
+    import os
+    import subprocess
+
+    srv = Server(tmp_path, run_workers=2).start()
+    try:
+        out = subprocess.run(
+            ["pgrep", "-P", str(srv.proc.pid), "-f", "spawn_main"], capture_output=True, text=True
+        ).stdout
+        workers = [int(p) for p in out.split()]
+        assert len(workers) == 2
+        for pid in workers:
+            os.kill(pid, signal.SIGKILL)
+        srv.proc.send_signal(signal.SIGTERM)
+        assert srv.proc.wait(timeout=60) in (0, -signal.SIGTERM)
+        srv.proc = None
+    finally:
+        srv.stop()
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
