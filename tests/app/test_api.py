@@ -176,8 +176,10 @@ def test_days_plans_and_traces_agree_with_the_engine(server, first_run, referenc
             f"/runs/{run_id}/days/2/vehicles/0/trace", params={"fields": "soc", "max_points": 10}
         ).json()
         assert set(small["executed"]) == {"t", "soc"}
-        assert 2 <= len(small["executed"]["t"]) <= 11
-        assert small["executed"]["t"][-1] == tr["executed"]["t"][-1]
+        assert len(small["executed"]["t"]) == 10  # at most max_points (was up to 11)
+        full_t = tr["executed"]["t"]
+        assert small["executed"]["t"][0] == full_t[0] and small["executed"]["t"][-1] == full_t[-1]
+        assert set(small["executed"]["t"]) <= set(full_t)
         csv = c.get(
             f"/runs/{run_id}/days/2/vehicles/0/trace", params={"fields": "v,soc", "format": "csv"}
         )

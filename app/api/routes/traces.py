@@ -67,7 +67,13 @@ def get_trace(
         int | None, Query(ge=1, le=DB_INT_MAX, description="Keep every n-th step.")
     ] = None,
     max_points: Annotated[
-        int | None, Query(ge=2, le=1_000_000, description="Downsample to about this many rows.")
+        int | None,
+        Query(
+            ge=2,
+            le=1_000_000,
+            description="Downsample to at most this many rows, evenly spaced, first and last kept "
+            "(ignored with `every`).",
+        ),
     ] = None,
     format: Annotated[Literal["json", "csv"] | None, Query(description="Default: JSON.")] = None,
 ) -> Response:
@@ -86,8 +92,13 @@ def get_trace(
         raise NotFound(f"run {run_id} was run with record_traces off")
     cols = unpack_trace(row.data)
     n = len(cols["t"])
+    # the stride of π0's rows, and of the executed rows (with max_points: rounded up)
     step = every or (max(1, math.ceil(n / max_points)) if max_points else 1)
-    idx = _rows(n, step)
+    if max_points and not every:
+        # at most max_points rows, evenly spaced in steps, the first and the last kept
+        idx = np.unique(np.linspace(0, n - 1, min(n, max_points)).round().astype(int))
+    else:
+        idx = _rows(n, step)
     want_csv = format == "csv" or (
         format is None and "text/csv" in request.headers.get("accept", "")
     )
