@@ -14,8 +14,9 @@ once a day. As checks (the thresholds are ours where the paper gives a picture, 
 - ``fail`` (P_E 0.5): a vehicle runs out of charge within the first 14 days ("two weeks");
 - ``ondiv`` (P_E 0.5): fewer out-of-charge vehicle-days with ``on_divergence`` than ``never``.
 
-A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7) or that
-needs a run not given (``ondiv``) is ``None``, not a pass or a fail.
+A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7, ``fail``
+without a failure before day 14) or that needs a run not given (``ondiv``) is ``None``, not a
+pass or a fail.
 """
 
 from __future__ import annotations
@@ -108,8 +109,12 @@ def paper_findings(
         passed["fast"], measured["fast"] = None, f"needs {hi} days, ran {len(b.planned)}"
 
     first = b.first_strand
-    passed["fail"] = first is not None and first <= FAIL_BY
-    measured["fail"] = f"first on day {first}" if first else f"none in {len(b.strands)} days"
+    if first is None and len(b.strands) < FAIL_BY:  # no failure yet, but it still could
+        passed["fail"] = None
+        measured["fail"] = f"none in {len(b.strands)} days; needs {FAIL_BY} to rule it out"
+    else:
+        passed["fail"] = first is not None and first <= FAIL_BY
+        measured["fail"] = f"first on day {first}" if first else f"none in {len(b.strands)} days"
 
     if on_divergence is None:
         passed["ondiv"], measured["ondiv"] = None, "no on_divergence run"

@@ -40,5 +40,7 @@ def test_undecidable_checks_are_none_not_a_pass() -> None:
     f = paper_findings(short, short)
     assert f.passed["rise"] is None and f.passed["fast"] is None
     assert f.passed["ondiv"] is None and f.measured["ondiv"] == "no on_divergence run"
-    assert f.passed["fail"] is False and f.measured["fail"] == "none in 3 days"
+    # no failure in 3 days cannot rule out one within 14; one on day 2 decides it
+    assert f.passed["fail"] is None and f.measured["fail"].startswith("none in 3 days")
+    assert paper_findings(short, _run([4, 4, 5], strand_days=(2,))).passed["fail"] is True
     assert f.lines()[1].startswith("– rise")
