@@ -21,7 +21,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
     "small": {
         "days": 3,
         "world": {"n_customers": 6, "n_chargers": 1, "grid_size": 120.0, "time_limit": 60.0},
-        "focus_edge": (0, 1),
+        "focus_edge": (0, 3),  # driven every day on seed 0 ((0, 1): once in 3 days)
     },
 }
 

@@ -45,3 +45,9 @@ def test_fig5_on_an_edge_never_driven_shows_the_stand_in(data, tmp_path) -> None
     assert edge_soc.shown_edge(data, some) == some  # a driven edge is shown as asked
     out = edge_soc.plot(data, tmp_path / "f5.png", edge=idle)
     assert out.stat().st_size > 1000
+
+
+def test_the_small_presets_focus_edge_is_driven_so_fig5_shows_it(data) -> None:
+    focus = tuple(data["config"]["focus_edge"])
+    assert edge_soc.traversals_of(data, focus)  # Fig. 5 needs no stand-in on the default seed
+    assert edge_soc.shown_edge(data, focus) == focus
