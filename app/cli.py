@@ -13,6 +13,7 @@ from app.commands import edge as edge_command
 from app.commands import reproduce as reproduce_command
 from app.commands import run as run_command
 from app.commands import serve as serve_command
+from app.commands.help import FlagCommand, FlagGroup
 
 cli = typer.Typer(
     name="hierctl",
@@ -25,6 +26,7 @@ cli = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=FlagGroup,  # every command's cls too: flags help without a type (commands/help.py)
 )
 
 
@@ -36,18 +38,22 @@ def _root() -> None:
 cli.command(
     "edge",
     help="Drive one edge repeatedly with the Level 0 controller (the paper's Fig. 5 experiment).",
+    cls=FlagCommand,
 )(edge_command.edge)
 cli.command(
     "run",
     help="Run the whole hierarchy day after day (the paper's Sec. VI experiment).",
+    cls=FlagCommand,
 )(run_command.run)
 cli.command(
     "reproduce",
     help="The paper's comparison: P_E = 0.95 against 0.5 on the same world, one overlay figure.",
+    cls=FlagCommand,
 )(reproduce_command.reproduce)
 cli.command(
     "serve",
     help="Start the REST service (uvicorn, OpenAPI at /docs) with its embedded run workers.",
+    cls=FlagCommand,
 )(serve_command.serve)
 cli.add_typer(db_command.db_cli, name="db")
 

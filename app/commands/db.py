@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Annotated
 
 import typer
 
-db_cli = typer.Typer(help="The history database (schema owned by Alembic).", no_args_is_help=True)
+from app.commands import checks
+from app.commands.help import FlagCommand, FlagGroup
+
+db_cli = typer.Typer(
+    help="The history database (schema owned by Alembic).", no_args_is_help=True, cls=FlagGroup
+)
 
 UrlOption = Annotated[
     str | None,
@@ -16,31 +19,7 @@ UrlOption = Annotated[
 ]
 
 
-def _url(database_url: str | None) -> str:
-    from app.settings import Settings
-
-    return database_url or Settings().url()
-
-
-@contextmanager
-def _clear_errors(url: str) -> Iterator[None]:
-    """A bad URL, an unreachable database or an unknown revision: a message, not a traceback."""
-    from alembic.util.exc import CommandError
-    from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
-
-    try:
-        yield
-    except (ArgumentError, NoSuchModuleError) as e:
-        raise typer.BadParameter(f"not a usable SQLAlchemy URL {url!r}: {e}") from None
-    except ImportError as e:
-        raise typer.BadParameter(f"the database driver for {url!r} is not installed: {e}") from None
-    except OperationalError as e:
-        raise typer.BadParameter(f"cannot open the database {url!r}: {e.orig}") from None
-    except CommandError as e:
-        raise typer.BadParameter(str(e)) from None
-
-
-@db_cli.command("upgrade")
+@db_cli.command("upgrade", cls=FlagCommand)
 def upgrade(
     revision: Annotated[str, typer.Argument(help="Target revision.")] = "head",
     database_url: UrlOption = None,
@@ -49,17 +28,28 @@ def upgrade(
     from app.db.migrate import current
     from app.db.migrate import upgrade as do_upgrade
 
-    url = _url(database_url)
-    with _clear_errors(url):
+    url = database_url or checks.database_url(checks.load_settings())
+    with checks.database_errors(url):
         do_upgrade(url, revision)
         typer.echo(f"database at revision {current(url)}")
 
 
-@db_cli.command("current")
+@db_cli.command("current", cls=FlagCommand)
 def show_current(database_url: UrlOption = None) -> None:
-    """Print the schema revision of the database."""
+    """Print the schema revision of the database (read-only: a missing one is not created)."""
     from app.db.migrate import current
 
-    url = _url(database_url)
-    with _clear_errors(url):
+    if database_url is None:
+        settings = checks.load_settings()
+        default = settings.data_dir / "hierctl.db"
+        # settings.url() would create the data directory of the default SQLite file
+        if settings.database_url is None and not default.is_file():
+            raise typer.BadParameter(f"cannot open the default database: no database at {default}")
+        url = settings.url()
+    else:
+        url = database_url
+    with checks.database_errors(url):
+        path = checks.sqlite_file(url)
+        if path is not None and not path.is_file():  # connecting would create an empty file
+            raise typer.BadParameter(f"cannot open the database {url!r}: no database at {path}")
         typer.echo(current(url) or "empty (run `hierctl db upgrade`)")

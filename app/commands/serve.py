@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
+
+from app.commands import checks
+
+LogLevel = Literal["critical", "error", "warning", "info", "debug", "trace"]  # uvicorn's
 
 
 def serve(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    port: Annotated[int, typer.Option(min=1, max=65535, help="TCP port.")] = 8000,
     workers: Annotated[int, typer.Option(min=1, help="Server (uvicorn) processes.")] = 1,
     run_workers: Annotated[
         int | None, typer.Option(min=1, help="Worker processes executing runs, per server.")
@@ -22,35 +26,45 @@ def serve(
     data_dir: Annotated[
         Path | None, typer.Option(help="Directory of the default SQLite file.")
     ] = None,
-    log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "info",
+    log_level: Annotated[
+        LogLevel, typer.Option(case_sensitive=False, help="uvicorn log level.")
+    ] = "info",
 ) -> None:
     """Start the API (OpenAPI at /docs); the database is upgraded first."""
+    # the options become HIERCTL_* variables so that every server process reads the same
+    given = {"database_url": database_url, "data_dir": data_dir, "run_workers": run_workers}
+    for field, value in given.items():
+        if value is not None:
+            os.environ[f"HIERCTL_{field.upper()}"] = str(value)
+    options = {field for field, value in given.items() if value is not None}
+    # settings, URL and database checked here: a bad one is a message, not a traceback from
+    # inside uvicorn's start-up
+    settings = checks.load_settings(options)
+    url = checks.database_url(settings, options)
+    from app.db.session import make_engine
+
+    with checks.database_errors(url):
+        db = make_engine(url, settings.sqlite_busy_timeout_ms)
+        try:
+            with db.connect():
+                pass
+        finally:
+            db.dispose()
+        if workers > 1:
+            # upgrade and recover once, here, not in each server process (they would mark
+            # each other's fresh runs interrupted)
+            from app.db.migrate import upgrade
+            from app.db.session import make_session_factory
+            from app.runs import mark_interrupted
+
+            upgrade(url)
+            db = make_engine(url, settings.sqlite_busy_timeout_ms)
+            with make_session_factory(db).begin() as s:
+                mark_interrupted(s)
+            db.dispose()
+            os.environ["HIERCTL_STARTUP_TASKS"] = "0"
     import uvicorn
 
-    from app.settings import Settings
-
-    # the options become HIERCTL_* variables so that every server process reads the same
-    if database_url is not None:
-        os.environ["HIERCTL_DATABASE_URL"] = database_url
-    if data_dir is not None:
-        os.environ["HIERCTL_DATA_DIR"] = str(data_dir)
-    if run_workers is not None:
-        os.environ["HIERCTL_RUN_WORKERS"] = str(run_workers)
-    settings = Settings()
-    url = settings.url()
-    if workers > 1:
-        # upgrade and recover once, here, not in each server process (they would mark
-        # each other's fresh runs interrupted)
-        from app.db.migrate import upgrade
-        from app.db.session import make_engine, make_session_factory
-        from app.runs import mark_interrupted
-
-        upgrade(url)
-        db = make_engine(url, settings.sqlite_busy_timeout_ms)
-        with make_session_factory(db).begin() as s:
-            mark_interrupted(s)
-        db.dispose()
-        os.environ["HIERCTL_STARTUP_TASKS"] = "0"
     typer.echo(f"hierctl: http://{host}:{port}/docs  database {_safe(url)}", err=True)
     uvicorn.run(
         "app.main:create_app",

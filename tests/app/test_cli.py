@@ -1,9 +1,24 @@
-"""The console script is installed and documents its commands."""
+"""The console script is installed, documents its commands and refuses bad input cleanly."""
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from app.cli import cli
+
+runner = CliRunner(env={"COLUMNS": "1000"})  # wide: rich wraps long paths mid-word
+
+
+def said(output: str) -> str:
+    """The output with rich's error box and its line wrapping undone."""
+    return " ".join(output.replace("│", " ").split())
 
 
 def test_help_lists_commands() -> None:
@@ -12,3 +27,64 @@ def test_help_lists_commands() -> None:
     ).stdout
     assert "edge" in out
     assert "Level 1" in out
+
+
+@pytest.mark.parametrize(
+    "command", [[], ["run"], ["reproduce"], ["edge"], ["serve"], ["db"], ["db", "current"]]
+)
+def test_help_shows_flags_as_flags(command: list[str]) -> None:
+    r = runner.invoke(cli, [*command, "--help"])
+    assert r.exit_code == 0, r.output
+    assert "<bool>" not in r.output
+    assert re.search(r"--help\s+Show this message", r.output), r.output
+    if command == ["reproduce"]:
+        assert re.search(r"--on-divergence\s+Also run", r.output), r.output
+    if command == ["run"]:
+        assert "<int>" in r.output  # options that take a value still show their type
+
+
+SERVE_CASES = [
+    (["--port", "99999"], {}, "Invalid value for '--port'"),
+    (["--port", "-1"], {}, "Invalid value for '--port'"),
+    (["--run-workers", "100"], {}, "--run-workers: Input should be less than or equal to 64"),
+    ([], {"HIERCTL_RUN_WORKERS": "abc"}, "HIERCTL_RUN_WORKERS: Input should be a valid integer"),
+    (["--log-level", "bogus"], {}, "Invalid value for '--log-level'"),
+    (["--database-url", "notaurl"], {}, "not a usable SQLAlchemy URL 'notaurl'"),
+    (["--data-dir", "FILE"], {}, "--data-dir: FILE is not a directory"),
+]
+
+
+@pytest.mark.parametrize(("args", "env", "needle"), SERVE_CASES)
+def test_serve_refuses_bad_input_before_starting(
+    tmp_path: Path, args: list[str], env: dict[str, str], needle: str
+) -> None:
+    file = tmp_path / "file"
+    file.write_text("keep me")
+    args = [str(file) if a == "FILE" else a for a in args]
+    if "--data-dir" not in args:
+        args += ["--data-dir", str(tmp_path / "data")]
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")}
+    env = {**clean, "COLUMNS": "1000", **env}
+    # a real process: a check that fails to refuse would start the server (timeout)
+    p = subprocess.run([sys.executable, "-m", "app.cli", "serve", *args], capture_output=True,
+                       text=True, timeout=60, env=env, cwd=tmp_path)  # fmt: skip
+    out = p.stdout + p.stderr
+    assert p.returncode == 2, out
+    assert needle.replace("FILE", str(file)) in said(out), out
+    assert "Traceback" not in out and "Uvicorn running" not in out
+    assert file.read_text() == "keep me"
+
+
+def test_db_current_reports_a_missing_database_without_creating_it(tmp_path: Path) -> None:
+    missing = tmp_path / "x" / "never.db"
+    r = runner.invoke(cli, ["db", "current", "--database-url", f"sqlite:///{missing}"])
+    assert r.exit_code == 2, r.output
+    assert f"no database at {missing}" in said(r.output)
+    assert not (tmp_path / "x").exists()
+    # the default file in the data directory: neither the file nor the directory appears
+    data = tmp_path / "data"
+    r = runner.invoke(cli, ["db", "current"], env={"HIERCTL_DATA_DIR": str(data),
+                                                        "HIERCTL_DATABASE_URL": None})  # fmt: skip
+    assert r.exit_code == 2, r.output
+    assert f"no database at {data / 'hierctl.db'}" in said(r.output)
+    assert not data.exists()

@@ -1,0 +1,90 @@
+"""Up-front checks of command-line input, shared by the commands.
+
+A bad value is a one-line usage error (``typer.BadParameter``: exit 2) raised before any
+simulation or server starts, so a typo never costs a computed result or shows a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+if TYPE_CHECKING:
+    from app.settings import Settings
+
+
+def _setting_name(field: str, options: Collection[str]) -> str:
+    """The command-line option if it was given, else the variable the value came from."""
+    return f"--{field.replace('_', '-')}" if field in options else f"HIERCTL_{field.upper()}"
+
+
+def load_settings(options: Collection[str] = ()) -> Settings:
+    """The service settings from ``HIERCTL_*``; a bad value names its option or variable.
+
+    ``options``: the fields the command line set (exported as variables before this call)."""
+    from pydantic import ValidationError
+
+    from app.settings import Settings
+
+    try:
+        return Settings()
+    except ValidationError as e:
+        errors = [
+            f"{_setting_name(str(err['loc'][0]), options)}: {err['msg']} (got {err['input']!r})"
+            for err in e.errors()
+        ]
+        raise typer.BadParameter("; ".join(errors)) from None
+
+
+def database_url(settings: Settings, options: Collection[str] = ()) -> str:
+    """The URL in force; for the default SQLite file its directory is created (or the reason
+    it cannot be is named)."""
+    if settings.database_url is None:
+        name = _setting_name("data_dir", options)
+        if settings.data_dir.exists() and not settings.data_dir.is_dir():
+            raise typer.BadParameter(f"{name}: {settings.data_dir} is not a directory")
+        try:
+            return settings.url()
+        except OSError as e:
+            raise typer.BadParameter(
+                f"{name}: cannot create {settings.data_dir}: {e.strerror}"
+            ) from None
+    return settings.url()
+
+
+@contextmanager
+def database_errors(url: str) -> Iterator[None]:
+    """A bad URL, an unreachable database or an unknown revision: a message, not a traceback."""
+    from alembic.util.exc import CommandError
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
+
+    try:  # the URL as shown: without its password
+        shown = repr(make_url(url).render_as_string(hide_password=True))
+    except ArgumentError:
+        shown = repr(url)
+    try:
+        yield
+    except (ArgumentError, NoSuchModuleError) as e:
+        raise typer.BadParameter(f"not a usable SQLAlchemy URL {shown}: {e}") from None
+    except ImportError as e:
+        raise typer.BadParameter(f"the database driver for {shown} is not installed: {e}") from None
+    except OperationalError as e:
+        raise typer.BadParameter(f"cannot open the database {shown}: {e.orig}") from None
+    except CommandError as e:
+        raise typer.BadParameter(str(e)) from None
+
+
+def sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite URL (None: another database, in memory or a URI filename)."""
+    from sqlalchemy.engine import make_url
+
+    u = make_url(url)
+    db = u.database
+    if u.get_backend_name() != "sqlite" or not db or db == ":memory:" or db.startswith("file:"):
+        return None
+    return Path(db)
