@@ -6,6 +6,7 @@ simulation or server starts, so a typo never costs a computed result or shows a 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +16,35 @@ import typer
 
 if TYPE_CHECKING:
     from app.settings import Settings
+
+
+def bad(option: str, message: str) -> typer.BadParameter:
+    """The usage error of one option, worded like click's own: Invalid value for '--out': …"""
+    return typer.BadParameter(message, param_hint=f"'{option}'")
+
+
+def output_dir(path: Path, option: str = "--out") -> Path:
+    """Create the output directory ``path`` now, or say why it cannot be."""
+    try:
+        if path.exists() and not path.is_dir():
+            raise bad(option, f"{path} exists and is not a directory")
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise bad(option, f"cannot create {path}: {e.strerror}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise bad(option, f"{path} is not writable")
+    return path
+
+
+def output_file(path: Path, option: str) -> Path:
+    """Check that the file ``path`` can be written later; an existing file is left untouched
+    (opening it now would truncate it, and the command may yet fail)."""
+    if path.is_dir():
+        raise bad(option, f"{path} is a directory, not a file")
+    output_dir(path.parent, option)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise bad(option, f"{path} is not writable")
+    return path
 
 
 def _setting_name(field: str, options: Collection[str]) -> str:

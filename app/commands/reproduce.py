@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from app.commands.checks import output_dir
 from app.commands.progress import progress
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs
 from sim.config import RunConfig
@@ -96,7 +97,6 @@ def _across_seeds(cfgs: dict[tuple[int, str], RunConfig], jobs: int, out: Path) 
     undecided = {k for k in CHECKS if all(f.passed[k] is None for f in per_seed.values())}
     counts = ", ".join(f"{k} {'–' if k in undecided else passing[k]}" for k in CHECKS)
     typer.echo(f"seeds passing (of {len(seeds)}): {counts}")
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "findings.json"
     record = {
         "seeds": {
@@ -152,9 +152,12 @@ def reproduce(
             for s in parse_seeds(seeds)
             for label in labels
         }  # all validated before the first run starts
-        _across_seeds(cfgs, jobs, out)
+        _across_seeds(cfgs, jobs, output_dir(out))
         return
     by_label = {label: cfg_of(label, seed) for label in labels}
+    # before the first run: a bad --out must not cost the runs
+    for d in (out, *(out / RUNS[label][2] for label in labels)):
+        output_dir(d)
     runs: dict[str, RunResult] = {}
     for label, cfg in by_label.items():
         typer.echo(label)

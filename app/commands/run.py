@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import re
+import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from pydantic import ValidationError
 
+from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from sim.config import RunConfig, validation_message
 from sim.presets import preset
@@ -22,13 +26,40 @@ def build_config(
     """Preset, then the config file, then the command-line options; errors as BadParameter."""
     try:
         cfg = preset(preset_name)
-        if config_file is not None:
-            cfg = RunConfig.from_file(config_file, base=cfg)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    if config_file is not None:
+        cfg = _from_file(config_file, cfg)
+    try:
         return cfg.with_overrides(**{k: v for k, v in overrides.items() if v is not None})
     except ValidationError as e:
         raise typer.BadParameter(validation_message(e)) from None
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+
+
+def _from_file(path: Path, base: RunConfig) -> RunConfig:
+    """``base`` overridden by the file; every error names the file and what is wrong there."""
+    if path.is_dir():
+        raise bad("--config", f"{path} is a directory, not a config file")
+    try:
+        return RunConfig.from_file(path, base=base)
+    except tomllib.TOMLDecodeError as e:
+        # Python 3.11 puts the position only in the text: "Invalid value (at line 1, column 8)"
+        m = re.fullmatch(r"(.*) \((at line \d+, column \d+|at end of document)\)", str(e))
+        where, what = (m.group(2), m.group(1)) if m else ("", str(e))
+        msg = f"{path}: invalid TOML {where}: {what}" if where else f"{path}: invalid TOML: {what}"
+    except json.JSONDecodeError as e:
+        msg = f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}"
+    except UnicodeDecodeError:
+        msg = f"{path}: not a text file (not UTF-8)"
+    except OSError as e:
+        msg = f"{path}: cannot read: {e.strerror}"
+    except ValidationError as e:
+        msg = f"{path}: {validation_message(e)}"
+    except ValueError as e:  # RunConfig.from_file's own messages start with the path
+        msg = str(e) if str(e).startswith(str(path)) else f"{path}: {e}"
+    raise bad("--config", msg)
 
 
 def run_with_progress(cfg: RunConfig, label: str = "days") -> RunResult:
@@ -76,6 +107,7 @@ def timing_line(result: RunResult) -> str:
 
 
 def write_outputs(result: RunResult, out: Path) -> list[Path]:
+    """results.json and the figures into ``out`` (checked by ``output_dir`` before the run)."""
     from sim.figures import save_all
 
     out.mkdir(parents=True, exist_ok=True)
@@ -120,6 +152,7 @@ def run(
         config,
         {"days": days, "p_e": pe, "seed": seed, "replan": replan, "focus_edge": fe},
     )
+    output_dir(out)  # before simulating: a bad --out must not cost the run
     w = cfg.world
 
     def count(n: int, what: str) -> str:

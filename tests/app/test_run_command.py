@@ -7,13 +7,14 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from typer.testing import CliRunner
 
 from app.cli import cli
 from app.commands.reproduce import parse_seeds
 
-runner = CliRunner()
+runner = CliRunner(env={"COLUMNS": "1000"})  # wide: rich wraps long paths mid-word
 
 
 def test_run_writes_results_and_figures(tmp_path) -> None:
@@ -123,3 +124,44 @@ def test_reproduce_across_seeds_stops_at_once_on_ctrl_c(tmp_path) -> None:
     assert time.monotonic() - t0 < 10, out
     assert "interrupted after" in out and "Traceback" not in out
     assert not (tmp_path / "findings.json").exists()
+
+
+def said(output: str) -> str:
+    """The output with rich's error box and its line wrapping undone."""
+    return " ".join(output.replace("│", " ").split())
+
+
+def test_config_file_errors_name_the_file_and_the_problem(tmp_path) -> None:
+    (tmp_path / "f.toml").write_text("days = \n")
+    (tmp_path / "f.json").write_text("{days: 1}")
+    (tmp_path / "g.toml").write_text("days = -1\n")
+    (tmp_path / "d.toml").mkdir()
+    cases = [
+        ("f.toml", "f.toml: invalid TOML at line 1, column 8: Invalid value"),
+        ("f.json", "f.json: invalid JSON at line 1, column 2: Expecting property name"),
+        ("g.toml", "g.toml: days: Input should be greater than or equal to 1"),
+        ("d.toml", "d.toml is a directory, not a config file"),
+    ]
+    for name, needle in cases:
+        r = runner.invoke(cli, ["run", "--preset", "small", "--config", str(tmp_path / name),
+                                "--out", str(tmp_path / "o")])  # fmt: skip
+        assert r.exit_code == 2, (name, r.output)
+        assert "'--config'" in said(r.output) and needle in said(r.output), (name, r.output)
+    assert not (tmp_path / "o").exists()  # the config is checked before --out is created
+
+
+def test_bad_out_is_refused_before_anything_is_simulated(tmp_path) -> None:
+    file = tmp_path / "file"
+    file.write_text("keep me")
+    cases = [
+        (file, "exists and is not a directory"),
+        (file / "sub", "cannot create"),
+        (Path("/proc/hierctl-out"), "cannot create"),  # /proc refuses new entries
+    ]
+    for out, needle in cases:
+        for cmd in (["run"], ["reproduce"], ["reproduce", "--seeds", "0-1"]):
+            r = runner.invoke(cli, [*cmd, "--preset", "small", "--days", "1", "--out", str(out)])
+            assert r.exit_code == 2, (cmd, out, r.output)
+            assert "'--out': " in said(r.output) and needle in said(r.output), r.output
+            assert "served" not in r.output and "Traceback" not in r.output  # no day ran
+    assert file.read_text() == "keep me"
