@@ -10,7 +10,7 @@ import numpy as np
 
 from controllers.agent import Level0Agent
 from controllers.batch import analytic_min_time
-from controllers.dynamics import Constraints
+from controllers.dynamics import SOC, Constraints
 from controllers.settings import Level0Settings
 from controllers.signals import EdgeTrajectory
 from sim.plant import Plant
@@ -31,21 +31,45 @@ class EdgeExperimentConfig:
 
     def __post_init__(self) -> None:
         lo, hi = self.alpha
+        finite = all(math.isfinite(v) for v in (lo, hi))
+        positive = "must be a positive finite number"
         checks = [
-            (self.length > 0 and math.isfinite(self.length), "length", "must be positive"),
-            (self.v_max > 0, "v_max", "must be positive"),
-            (0 <= lo <= hi, "alpha", "need 0 <= low <= high"),
-            (self.iterations >= 1, "iterations", "must be >= 1"),
-            (
-                0 <= self.soc_ref <= self.soc_start <= 100,
-                "soc_ref",
-                "need 0<=soc_ref<=soc_start<=100",
-            ),
+            (math.isfinite(self.length) and self.length > 0, "length", positive),
             (abs(self.heading) <= math.pi, "heading", "must be in [-π, π]"),
+            (math.isfinite(self.v_max) and self.v_max > 0, "v_max", positive),
+            (finite and 0 <= lo <= hi, "alpha", "need finite rates 0 <= low <= high"),
+            (self.iterations >= 1, "iterations", "must be >= 1"),
+            (0 <= self.soc_start <= 100, "soc_start", "must be in [0, 100]"),
+            (0 <= self.soc_ref <= self.soc_start, "soc_ref", "need 0 <= soc_ref <= soc_start"),
+            (
+                self.time_budget is None
+                or (math.isfinite(self.time_budget) and self.time_budget > 0),
+                "time_budget",
+                f"{positive} of seconds (or none)",
+            ),
+            (self.seed >= 0, "seed", "must be >= 0"),
         ]
         for ok, name, why in checks:
             if not ok:
-                raise ValueError(f"{name}: {why}")
+                raise EdgeConfigError(name, why)
+        # an edge that cannot be driven within the step cap cannot be arrived at; its batch
+        # plan alone would need ceil(T/dt) steps (memory error for a huge length)
+        st = self.settings
+        t_min, cap = analytic_min_time(self.length, self.v_max, st.a_max), st.max_steps * st.dt
+        if t_min > cap:
+            raise EdgeConfigError(
+                "reach",
+                f"{self.length:g} m at V_max {self.v_max:g} m/s take at least {t_min:.4g} s, "
+                f"beyond the {cap:g} s step cap of a traversal",
+            )
+
+
+class EdgeConfigError(ValueError):
+    """A bad field of :class:`EdgeExperimentConfig`; ``field`` names it (for the CLI)."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        super().__init__(f"{field}: {reason}")
+        self.field, self.reason = field, reason
 
 
 def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = None) -> dict:
@@ -62,6 +86,7 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
         alpha_hat = agent.sa0.alpha_hat("edge")
         plan = agent.begin_edge("edge", x, goal, cfg.soc_ref, cfg.v_max, cfg.time_budget)
         xs, us, ms, arr_step, arr_soc = [x], [], [], [], []
+        stranded = False
         for _ in range(s.max_steps):
             if agent.is_arrived(x):
                 break
@@ -73,10 +98,18 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
             x = plant.step(x, u)
             xs.append(x)
             us.append(u)
+            if x[SOC] <= 0.0:  # an empty battery strands the vehicle here, as in the engine
+                stranded = True
+                break
         states, inputs = np.array(xs), np.array(us).reshape(-1, 2)
-        arrived = agent.is_arrived(x)
+        arrived = not stranded and agent.is_arrived(x)
         counters = agent.dm0.counters
-        agent.end_edge(EdgeTrajectory(states, inputs))
+        if not stranded and inputs.shape[0] >= 1:  # (none: at the node on departure)
+            agent.end_edge(EdgeTrajectory(states, inputs))
+        elif stranded and inputs.shape[0] >= 2:
+            # as the engine does: SA0 learns from the steps before the strand, the last one
+            # was clipped at SOC 0 and would understate α
+            agent.end_edge(EdgeTrajectory(states[:-1], inputs[:-1]))
         n = inputs.shape[0]
         out.append(
             {
@@ -84,6 +117,7 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
                 "alpha_true": alpha,
                 "alpha_hat": alpha_hat,
                 "arrived": bool(arrived),
+                "stranded": stranded,
                 "executed_time": n * s.dt,
                 "executed_energy": float(cfg.soc_start - states[-1, 4]),
                 "planned_time": plan.planned_time,
@@ -93,7 +127,10 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
                 "soc_arrival": float(states[-1, 4]),
                 "soc_ref": cfg.soc_ref,
                 "deadline_violated": plan.deadline_violated,
-                "soc_violated": plan.soc_violated,
+                # SOC_ref not met by the plan: out of reach under α̂, or no plan at all (the
+                # batch plan of a failed solve is the guess, its arrival SOC meaningless)
+                "soc_violated": bool(plan.soc_violated or plan.solver_failed),
+                "batch_solver_failed": plan.solver_failed,
                 "solve_ms_median": float(np.median(ms)) if ms else 0.0,
                 "solve_ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
                 "solve_ms_max": float(np.max(ms)) if ms else 0.0,

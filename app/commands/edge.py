@@ -3,19 +3,32 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from pydantic import ValidationError
 
+from app.commands.checks import bad, output_file
 from controllers.settings import Level0Settings
-from sim.edge_experiment import EdgeExperimentConfig, run_edge_experiment
+from sim.edge_experiment import EdgeConfigError, EdgeExperimentConfig, run_edge_experiment
 
 
 def _flags(it: dict) -> str:
     return ("D" if it["deadline_violated"] else "") + ("S" if it["soc_violated"] else "")
+
+
+# config fields whose option is not --<field with dashes>
+_OPTIONS = {
+    "alpha": "--alpha / --alpha-high",
+    "reach": "--length / --v-max",
+    "time_budget": "--deadline",
+    "horizon": "-N",
+}
+
+
+def _option(field: str) -> str:
+    return _OPTIONS.get(field, f"--{field.replace('_', '-')}")
 
 
 def edge(
@@ -62,10 +75,13 @@ def edge(
         )
     except ValidationError as e:
         err = e.errors()[0]
-        field = ".".join(str(p) for p in err["loc"]) or "option"
-        raise typer.BadParameter(f"{field}: {err['msg']}") from None
-    except ValueError as e:
-        raise typer.BadParameter(str(e)) from None
+        if not err["loc"]:  # a check across Level 0 settings names no single option
+            raise typer.BadParameter(str(err["msg"])) from None
+        raise bad(_option(str(err["loc"][0])), str(err["msg"])) from None
+    except EdgeConfigError as e:
+        raise bad(_option(e.field), e.reason) from None
+    if json_path is not None:
+        output_file(json_path, "--json")  # before driving: a bad path must not cost the run
     res = run_edge_experiment(cfg)
     t_min = res["analytic_min_time"]
     typer.echo(
@@ -74,20 +90,25 @@ def edge(
     )
     head = (
         f"{'it':>3} {'α':>6} {'α̂':>6} {'exec T':>7} {'/T_min':>6} {'plan T':>7} {'energy':>7} "
-        f"{'plan E':>7} {'SOC arr':>7} {'ms med':>7} {'ms max':>7} {'fb':>3} {'arr':>4}"
+        f"{'plan E':>7} {'SOC arr':>7} {'ms med':>7} {'ms max':>7} {'fb':>3} {'arr':>6}"
     )
     typer.echo(head)
     for it in res["iterations"]:
-        ratio = it["executed_time"] / t_min if t_min > 0 else math.nan
+        # a traversal that never reached the node has no time to compare with T_min
+        ratio = f"{it['executed_time'] / t_min:.3f}" if t_min > 0 and it["arrived"] else "-"
+        arrival = "yes" if it["arrived"] else "strand" if it["stranded"] else "NO"
         typer.echo(
             f"{it['iteration']:>3} {it['alpha_true']:>6.3f} {it['alpha_hat']:>6.3f} "
-            f"{it['executed_time']:>7.2f} {ratio:>6.3f} {it['planned_time']:>7.2f} "
+            f"{it['executed_time']:>7.2f} {ratio:>6} {it['planned_time']:>7.2f} "
             f"{it['executed_energy']:>7.2f} {it['planned_energy']:>7.2f} "
             f"{it['soc_arrival']:>7.2f} {it['solve_ms_median']:>7.3f} {it['solve_ms_max']:>7.2f} "
-            f"{it['fallbacks']:>3} {'yes' if it['arrived'] else 'NO':>4} {_flags(it)}"
+            f"{it['fallbacks']:>3} {arrival:>6} {_flags(it)}"
         )
-    typer.echo("flags: D = batch plan misses the deadline, S = SOC_ref out of reach under α̂")
+    typer.echo("arr: strand = the battery ran empty on the edge")
+    typer.echo(
+        "flags: D = batch plan misses the deadline, S = the plan does not meet SOC_ref "
+        "(out of reach under α̂, or the batch solve failed)"
+    )
     if json_path is not None:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
         json_path.write_text(json.dumps(res))
         typer.echo(f"wrote {json_path}")

@@ -5,10 +5,12 @@ from typer.testing import CliRunner
 
 from app.cli import cli
 
+runner = CliRunner(env={"COLUMNS": "1000"})  # wide: rich wraps long paths mid-word
+
 
 def test_edge_command_writes_json(tmp_path: Path) -> None:
     out = tmp_path / "edge.json"
-    r = CliRunner().invoke(cli, ["edge", "--iterations", "2", "--length", "30", "--json", str(out)])
+    r = runner.invoke(cli, ["edge", "--iterations", "2", "--length", "30", "--json", str(out)])
     assert r.exit_code == 0, r.output
     data = json.loads(out.read_text())
     it = data["iterations"][0]
@@ -26,8 +28,56 @@ def test_edge_command_writes_json(tmp_path: Path) -> None:
     assert data["config"]["length"] == 30.0
 
 
-def test_edge_command_bad_option_is_a_message() -> None:
-    r = CliRunner().invoke(cli, ["edge", "--v-max", "-3"])
-    assert r.exit_code != 0
-    assert "v_max" in r.output
-    assert "Traceback" not in r.output
+def said(output: str) -> str:
+    """The output with rich's error box and its line wrapping undone."""
+    return " ".join(output.replace("│", " ").split())
+
+
+def test_edge_command_bad_option_is_a_message(tmp_path: Path) -> None:
+    positive = "must be a positive finite number"
+    cases = [
+        (["--v-max", "-3"], f"'--v-max': {positive}"),
+        (["--v-max", "inf"], f"'--v-max': {positive}"),
+        (["--length", "nan"], f"'--length': {positive}"),
+        (["--length", "1e300"], "beyond the 500 s step cap"),
+        (["--deadline", "0"], f"'--deadline': {positive} of seconds"),
+        (["--deadline", "-1"], f"'--deadline': {positive} of seconds"),
+        (["--alpha", "inf"], "'--alpha / --alpha-high': need finite rates"),
+        (["--soc-start", "150"], "'--soc-start': must be in [0, 100]"),
+        (["--soc-ref", "60", "--soc-start", "50"], "'--soc-ref': need 0 <= soc_ref <= soc_start"),
+        (["-N", "1"], "'-N': Input should be greater than or equal to 2"),
+        (["--json", str(tmp_path)], f"'--json': {tmp_path} is a directory, not a file"),
+        (["--json", "/proc/hierctl/e.json"], "'--json': cannot create /proc/hierctl"),
+    ]
+    for args, needle in cases:
+        r = runner.invoke(cli, ["edge", "--iterations", "1", *args])
+        assert r.exit_code == 2, (args, r.output)
+        assert needle in said(r.output), (args, r.output)
+        assert "analytic bang-bang" not in r.output  # refused before the first traversal
+
+
+def rows(output: str) -> list[list[str]]:
+    """The table's rows (other output, e.g. a solver banner, may come first)."""
+    return [ln.split() for ln in output.splitlines() if ln.split()[:1] and ln.split()[0].isdigit()]
+
+
+def test_an_empty_battery_strands_the_traversal() -> None:
+    # α = 50 empties the battery within metres; the plan (α̂ = prior 0.5) meets SOC_ref
+    r = runner.invoke(cli, ["edge", "--alpha", "50", "--iterations", "1"])
+    assert r.exit_code == 0, r.output
+    (row,) = rows(r.output)
+    assert row[-1] == "strand" and row[4] == "-", r.output  # no arrival, no time ratio
+    assert float(row[3]) < 2.0  # executed time: stopped at the strand, not driven on at SOC 0
+
+
+def test_a_plan_that_cannot_meet_soc_ref_is_flagged(tmp_path: Path) -> None:
+    # iteration 2 plans with the α̂ learned from iteration 1: ~150 % of the battery
+    out = tmp_path / "e.json"
+    r = runner.invoke(cli, ["edge", "--alpha", "3", "--iterations", "2", "--soc-ref", "10",
+                                 "--json", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    second = rows(r.output)[1]
+    assert second[-2:] == ["strand", "S"], r.output
+    it = json.loads(out.read_text())["iterations"][1]
+    assert it["planned_energy"] > it["soc_ref"] and it["soc_violated"] and it["stranded"]
+    assert not it["arrived"] and it["soc_arrival"] == 0.0
