@@ -20,6 +20,14 @@ def _field(loc: tuple | list) -> str:
     return ".".join(parts) or "body"
 
 
+def _error(e: dict) -> dict[str, str]:
+    if e.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
+        where = e["loc"][1] if len(e["loc"]) > 1 else "?"
+        why = (e.get("ctx") or {}).get("error", e["msg"])
+        return {"field": "body", "reason": f"invalid JSON at character {where}: {why}"}
+    return {"field": _field(e["loc"]), "reason": str(e["msg"]).removeprefix("Value error, ")}
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
@@ -28,9 +36,6 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [
-            {"field": _field(e["loc"]), "reason": str(e["msg"]).removeprefix("Value error, ")}
-            for e in exc.errors()
-        ]
+        errors = [_error(e) for e in exc.errors()]
         detail = "; ".join(f"{e['field']}: {e['reason']}" for e in errors)
         return JSONResponse({"detail": detail, "errors": errors}, status_code=422)

@@ -35,8 +35,9 @@ class RunCreate(BaseModel):
     )
     config: dict[str, Any] = Field(
         default_factory=dict,
-        description="Overrides of the run config: world, level0, level1, focus_edge, "
-        "record_traces (see the engine's RunConfig).",
+        description="Overrides of any run-config field (the engine's RunConfig): world, "
+        "level0, level1, focus_edge, record_traces, and days, p_e, seed, replan, where the "
+        "top-level fields win.",
     )
 
 

@@ -507,6 +507,20 @@ def test_an_idle_worker_killed_outright_does_not_hang_the_shutdown(tmp_path) -> 
         srv.stop()
 
 
+def test_config_overrides_any_field_and_top_level_fields_win(server) -> None:
+    with server.client() as c:
+        body = {**SMALL, "days": 1, "p_e": 0.5, "config": {"p_e": 0.3, "seed": 5, "days": 9}}
+        r = c.post("/runs", json=body)
+        assert r.status_code == 202, r.text
+        run = r.json()
+        assert (run["p_e"], run["seed"], run["config"]["days"]) == (0.5, 1, 1)  # top level
+        body = {"preset": "small", "config": {"p_e": 0.3, "seed": 5, "days": 1}}
+        run2 = c.post("/runs", json=body).json()
+        assert (run2["p_e"], run2["seed"], run2["config"]["days"]) == (0.3, 5, 1)  # config
+        for rid in (run["id"], run2["id"]):
+            wait_for(c, rid, finished)
+
+
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
@@ -554,6 +568,17 @@ def test_bad_run_requests_name_the_field(server, body, field) -> None:
     err = r.json()
     assert err["errors"][0]["field"] == field, err
     assert err["detail"].startswith(field) and err["errors"][0]["reason"]
+
+
+def test_malformed_json_names_the_body_not_a_character_offset(server) -> None:
+    with server.client() as c:
+        r = c.post("/runs", content=b'{"days": 2,, }', headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    (err,) = r.json()["errors"]
+    assert err["field"] == "body"  # was "11", the offset of the error
+    assert err["reason"].startswith("invalid JSON at character 11")
+    with server.client() as c:
+        assert c.get("/runs").status_code == 200  # nothing lost, the service still answers
 
 
 def test_unknown_ids_are_404(server, first_run) -> None:
