@@ -88,7 +88,7 @@ def day_table(result: RunResult) -> str:
         plan = round(min(v.min_soc_planned for v in d.vehicles), 1) + 0.0
         act = round(min(v.min_soc_actual for v in d.vehicles), 1) + 0.0
         fails = ",".join(
-            f"v{v.vehicle + 1}:" + ("strand" if v.stranded else "late" if v.late else "lost")
+            f"v{v.vehicle}:" + ("strand" if v.stranded else "late" if v.late else "lost")
             for v in d.vehicles
             if v.failed
         )

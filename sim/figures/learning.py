@@ -34,7 +34,7 @@ def plot_runs(
         if fails:
             ax2.scatter(fails, [0] * len(fails), marker="*", s=150, color=col, zorder=4,
                         label=f"{label}: out of charge")  # fmt: skip
-    who = "fleet" if vehicle is None else f"vehicle {vehicle + 1}"
+    who = "fleet" if vehicle is None else f"vehicle {vehicle}"
     ax1.set_ylabel(f"customers ({who})")
     ax1.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts and days are whole
     ax2.xaxis.set_major_locator(MaxNLocator(integer=True))

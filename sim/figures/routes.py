@@ -19,7 +19,7 @@ def _panel(ax, data: dict[str, Any], day: dict[str, Any]) -> None:
     for v in day["vehicles"]:
         nodes = v["plans"][0]["nodes"]
         c = _VEHICLE_COLOURS[v["vehicle"] % len(_VEHICLE_COLOURS)]
-        label = f"vehicle {v['vehicle'] + 1}: {v['customers_planned']} customers"
+        label = f"vehicle {v['vehicle']}: {v['customers_planned']} customers"
         ax.plot(pos[nodes, 0], pos[nodes, 1], "-", color=c, lw=1.5, label=label)
         tr = v.get("trace")
         if tr:
