@@ -13,6 +13,17 @@ _KIND_STYLE = {"depot": ("red", "s", "depot"), "customer": ("tab:blue", "o", "cu
 _VEHICLE_COLOURS = ["tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
 
 
+def _label_offset(pos: np.ndarray, i: int, points: float = 9.0) -> tuple[float, float]:
+    """Where node i's label goes (offset points): away from its nearest neighbour, so the
+    labels of two close nodes (a charger next to a customer) do not print on each other."""
+    d = pos - pos[i]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    dist[i] = np.inf
+    j = int(np.argmin(dist)) if len(pos) > 1 else i
+    away = -d[j] / dist[j] if j != i and dist[j] > 0 else np.array([1.0, 1.0]) / np.sqrt(2)
+    return float(points * away[0]), float(points * away[1])
+
+
 def _panel(ax, data: dict[str, Any], day: dict[str, Any]) -> None:
     pos = np.asarray(data["world"]["positions"])
     kinds = data["world"]["kinds"]
@@ -28,7 +39,8 @@ def _panel(ax, data: dict[str, Any], day: dict[str, Any]) -> None:
         idx = [i for i, k in enumerate(kinds) if k == kind]
         ax.scatter(pos[idx, 0], pos[idx, 1], c=col, marker=mk, s=40, zorder=3, label=lab)
     for i, (x, y) in enumerate(pos):
-        ax.annotate(str(i), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7)
+        ax.annotate(str(i), (x, y), textcoords="offset points", xytext=_label_offset(pos, i),
+                    fontsize=7, ha="center", va="center")  # fmt: skip
     ax.set_title(f"day {day['day']}: planned tours (solid), driven paths (dotted)")
     ax.set_aspect("equal")
     ax.set_xlabel("z [m]")

@@ -51,3 +51,14 @@ def test_the_small_presets_focus_edge_is_driven_so_fig5_shows_it(data) -> None:
     focus = tuple(data["config"]["focus_edge"])
     assert edge_soc.traversals_of(data, focus)  # Fig. 5 needs no stand-in on the default seed
     assert edge_soc.shown_edge(data, focus) == focus
+
+
+def test_fig3_puts_the_labels_of_close_nodes_apart() -> None:
+    import numpy as np
+
+    from sim.figures.routes import _label_offset
+
+    pos = np.array([[0.0, 0.0], [100.0, 50.0], [101.0, 50.0]])  # a charger next to a customer
+    a, b = np.array(_label_offset(pos, 1)), np.array(_label_offset(pos, 2))
+    assert a[0] < 0 < b[0]  # each label on the side away from the other node
+    assert np.hypot(*(b - a)) > 10  # offset points: the two labels do not overlap
