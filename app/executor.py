@@ -20,11 +20,12 @@ from multiprocessing.pool import AsyncResult, Pool
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
-from app.db.session import make_engine, make_session_factory
-from app.runner import execute_run
-from app.runs import interrupt_dead_workers, interrupt_unrecorded, run_status
+from app.db.session import db_reason, make_engine, make_session_factory
+from app.runner import DatabaseUnavailable, execute_run
+from app.runs import fail_unclaimed, interrupt_dead_workers, run_status, settle_unrecorded
 
 RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim failed
+CLAIM_ATTEMPTS = 10  # then the run fails (resumable): ~6 min of an unavailable database
 TERMINATE_TIMEOUT_S = 10.0  # how long shutdown waits for the pool to stop before killing it
 
 log = logging.getLogger("hierctl.executor")
@@ -41,19 +42,17 @@ def _init_worker(nice: int) -> None:
     next task holding the pool's shared queue lock; killed there (a SIGTERM to the server's
     whole process group, as `kill -- -PGID` or a service manager sends it), it never releases
     the lock, the replacement worker blocks on it and ``Pool.terminate`` waits for it forever:
-    the server hung at shutdown. Unwinding releases the lock; a run it was executing stays
-    ``running`` with a dead pid and is marked interrupted like any other lost worker.
+    the server hung at shutdown. Unwinding releases the lock in most cases, not all: a worker
+    that has just acquired it when the signal lands is stopped before the ``with`` block
+    that releases it (2 in 20 tries of a probe). :meth:`RunExecutor.shutdown`'s kill after
+    :data:`TERMINATE_TIMEOUT_S` is what guarantees the exit; this keeps it the rare path. A
+    run the worker was executing stays ``running`` with a dead pid and is marked interrupted
+    like any other lost worker.
     """
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     if nice and hasattr(os, "nice"):
         os.nice(nice)
     import sim.engine  # noqa: F401
-
-
-def _reason(exc: BaseException) -> str:
-    """One line for a log or a run's error: the driver's message, without SQLAlchemy's SQL."""
-    orig = getattr(exc, "orig", None)
-    return f"{type(orig or exc).__name__}: {orig or exc}".splitlines()[0]
 
 
 class RunExecutor:
@@ -113,17 +112,17 @@ class RunExecutor:
         self._dispatch(run_id)
 
     def _dispatch(self, run_id: int) -> None:
-        if self._closed:  # a retry from the watchdog while the server stops: stays queued
-            return
-        self.start()
-        assert self._pool is not None
-        task = self._pool.apply_async(
-            execute_run,
-            (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
-            error_callback=lambda e: log.error("run %s: worker error: %s", run_id, _reason(e)),
-        )
+        # under the lock: the watchdog must never see this run's previous task as its latest
         with self._lock:
-            self._tasks[run_id] = task
+            if self._closed:  # a retry from the watchdog while the server stops: stays queued
+                return
+            self.start()
+            assert self._pool is not None
+            self._tasks[run_id] = self._pool.apply_async(
+                execute_run,
+                (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
+                error_callback=lambda e: log.error("run %s: worker error: %s", run_id, e),
+            )
 
     def _watch(self) -> None:
         """Every ``watch_s``: runs whose worker process died become interrupted, and runs whose
@@ -146,13 +145,13 @@ class RunExecutor:
                     with factory.begin() as s:
                         self._settle_failed_tasks(s)
                 except OperationalError as e:  # e.g. locked by another writer: next tick
-                    log.warning("run watchdog: database unavailable (%s); retrying", _reason(e))
+                    log.warning("run watchdog: database unavailable (%s); retrying", db_reason(e))
                 except Exception:  # keep watching through any other transient error
                     log.exception("run watchdog")
         finally:
             db.dispose()
 
-    def _failed_tasks(self) -> dict[int, BaseException]:
+    def _failed_tasks(self) -> dict[int, tuple[AsyncResult, BaseException]]:
         """Tasks that ended in an exception (the worker returns normally otherwise); tasks that
         returned are forgotten."""
         failed = {}
@@ -163,51 +162,75 @@ class RunExecutor:
                 try:
                     task.get(0)
                 except Exception as e:
-                    failed[run_id] = e
+                    failed[run_id] = (task, e)
                 else:
                     del self._tasks[run_id]
+                    self._retries.pop(run_id, None)
         return failed
 
+    def _forget(self, run_id: int, task: AsyncResult) -> bool:
+        """Stop tracking ``task``; False if a newer task of the run replaced it meanwhile."""
+        with self._lock:
+            if self._tasks.get(run_id) is not task:
+                return False
+            del self._tasks[run_id]
+            self._retries.pop(run_id, None)
+            return True
+
     def _settle_failed_tasks(self, s: Session) -> None:
-        """A task raises only when the worker could not write to the database (e.g. SQLite
-        locked beyond the busy timeout by another process). Then either its claim failed and
-        the run is still ``queued``: claim it again, waiting ``watch_s`` × 2^attempts (at most
-        :data:`RETRY_MAX_S`) so it starts once the database is free; or the run failed to
-        record its end and is still ``running`` with no worker: mark it interrupted (it
-        resumes from its last stored day). Nothing stored is lost either way."""
+        """A task raises only :class:`~app.runner.DatabaseUnavailable` (execute_run records
+        every other error itself): the worker could not write to the database, e.g. SQLite
+        locked beyond the busy timeout by another process. Nothing stored is lost. Then either
+
+        - its claim failed and the run is still ``queued``: claim it again, waiting
+          ``watch_s`` × 2^attempts (at most :data:`RETRY_MAX_S`), so it starts once the
+          database is free; after :data:`CLAIM_ATTEMPTS` the run fails (resumable);
+        - or the run could not record a day or its end and is ``running`` under the worker's
+          claim with no worker: it becomes interrupted, resumable from its last stored day
+          (cancelled, if a cancel was requested).
+        """
         now = time.monotonic()
-        for run_id, exc in self._failed_tasks().items():
-            status = run_status(s, run_id)
-            if status == "queued":
-                with self._lock:
-                    attempts, due = self._retries.get(run_id, (0, 0.0))
-                    if not due:  # first seen failed: schedule the next claim
-                        wait = min(RETRY_MAX_S, self.watch_s * 2**attempts)
-                        self._retries[run_id] = (attempts + 1, now + wait)
+        for run_id, (task, exc) in self._failed_tasks().items():
+            if not isinstance(exc, DatabaseUnavailable):  # the pool's own failure
+                if self._forget(run_id, task):
+                    log.error("run %s: its task failed outside the run: %s", run_id, exc)
+                continue
+            if exc.claim is not None:
+                if self._forget(run_id, task):
+                    status = settle_unrecorded(s, run_id, exc.claim, exc.reason)
+                    if status:
+                        log.error(
+                            "run %s: its worker could not write to the database (%s); %s",
+                            run_id, exc.reason, status,
+                        )  # fmt: skip
+                continue
+            if run_status(s, run_id) != "queued":  # cancelled or deleted while waiting
+                self._forget(run_id, task)
+                continue
+            with self._lock:
+                if self._tasks.get(run_id) is not task:
+                    continue  # resubmitted meanwhile
+                attempts, due = self._retries.get(run_id, (0, 0.0))
+                if not due:  # first seen failed: schedule the next claim
+                    attempts += 1
+                    wait = min(RETRY_MAX_S, self.watch_s * 2 ** (attempts - 1))
+                    self._retries[run_id] = (attempts, now + wait)
+                    if attempts < CLAIM_ATTEMPTS:
                         log.warning(
                             "run %s: its claim failed (%s); claiming again in %.0f s",
-                            run_id,
-                            _reason(exc),
-                            wait,
-                        )
+                            run_id, exc.reason, wait,
+                        )  # fmt: skip
                         continue
-                    if now < due:
-                        continue
-                    self._retries[run_id] = (attempts, 0.0)
-                    del self._tasks[run_id]
-                self._dispatch(run_id)
-            elif status == "running":
-                interrupt_unrecorded(s, run_id, _reason(exc))
-                log.error(
-                    "run %s: its worker could not write to the database (%s); interrupted",
-                    run_id,
-                    _reason(exc),
-                )
-                with self._lock:
-                    del self._tasks[run_id]
-            else:  # deleted, or ended since (cancelled while queued, ...)
-                with self._lock:
-                    del self._tasks[run_id]
+                elif now < due:
+                    continue
+            if attempts >= CLAIM_ATTEMPTS:
+                if fail_unclaimed(s, run_id, attempts, exc.reason):
+                    log.error("run %s: not claimed in %s attempts; failed", run_id, attempts)
+                self._forget(run_id, task)
+                continue
+            with self._lock:
+                self._retries[run_id] = (attempts, 0.0)
+            self._dispatch(run_id)
 
     def shutdown(self) -> None:
         """Stop the workers now; their runs are marked interrupted by the caller."""

@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import store
 from app.db.models import EdgeBoundRow, EdgeObservationRow, EventRow, RunRow, TraceRow, utcnow
-from app.db.session import make_engine, make_session_factory
+from app.db.session import db_reason, make_engine, make_session_factory
 from controllers.frame import EdgeFrame
 from controllers.safe_set import SafeSet, StoredTrajectory
 from sim.config import RunConfig
@@ -147,41 +147,66 @@ def _finish(
             s.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
 
 
+class DatabaseUnavailable(Exception):
+    """The worker could not write to the database (e.g. SQLite locked beyond the busy timeout
+    by another process); the executor's watchdog settles the run (app/executor.py).
+
+    ``claim``: the run's claim when it was claimed (it is then ``running`` under that claim),
+    None when the claim itself failed (the run is still ``queued``)."""
+
+    def __init__(self, claim: str | None, reason: str) -> None:
+        super().__init__(claim, reason)  # the args rebuild it when the pool pickles it
+        self.claim, self.reason = claim, reason
+
+    def __str__(self) -> str:
+        return self.reason
+
+
 def execute_run(
     run_id: int, url: str, busy_timeout_ms: int = 30_000, parent_pid: int | None = None
 ) -> str:
-    """Run (or resume) run ``run_id`` to its last day; returns the final status."""
+    """Run (or resume) run ``run_id`` to its last day; returns the final status.
+
+    Raises :class:`DatabaseUnavailable` when the database, not the run, failed: nothing of
+    the day in progress is stored (a day is one transaction), and the run resumes from its
+    last stored day."""
     db = make_engine(url, busy_timeout_ms)
     factory = make_session_factory(db)
     claim = str(uuid.uuid4())
     try:
-        with factory.begin() as s:
-            n = s.execute(
-                update(RunRow)
-                .where(RunRow.id == run_id, RunRow.status == "queued")
-                .values(
-                    status="running",
-                    claim=claim,
-                    worker_pid=os.getpid(),
-                    started_at=utcnow(),
-                    error=None,
-                    finished_at=None,
-                )
-            ).rowcount
-            if not n:
-                return "skipped"  # cancelled or deleted while queued
+        try:
+            with factory.begin() as s:
+                n = s.execute(
+                    update(RunRow)
+                    .where(RunRow.id == run_id, RunRow.status == "queued")
+                    .values(
+                        status="running",
+                        claim=claim,
+                        worker_pid=os.getpid(),
+                        started_at=utcnow(),
+                        error=None,
+                        finished_at=None,
+                    )
+                ).rowcount
+        except OperationalError as e:
+            raise DatabaseUnavailable(None, db_reason(e)) from None
+        if not n:
+            return "skipped"  # cancelled or deleted while queued
         try:
             return _execute(factory, run_id, claim, parent_pid)
         except Stop:
             return "stopped"
-        except OperationalError:
-            # the database, not the run, failed (e.g. locked beyond the busy timeout): the
-            # executor's watchdog marks the run interrupted, resumable from its last day
-            raise
+        except OperationalError as e:
+            raise DatabaseUnavailable(claim, db_reason(e)) from None
         except Exception as e:
             msg = f"{type(e).__name__}: {e}"
             tb = traceback.format_exc(limit=8)
-            _finish(factory, run_id, claim, "failed", f"{msg}\n{tb}")
+            try:
+                _finish(factory, run_id, claim, "failed", f"{msg}\n{tb}")
+            except OperationalError as db_e:  # keep the run's own error in the message
+                raise DatabaseUnavailable(
+                    claim, f"{db_reason(db_e)}, while recording the run's failure: {msg}"
+                ) from None
             return "failed"
     finally:
         db.dispose()

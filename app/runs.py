@@ -345,28 +345,54 @@ def run_status(session: Session, run_id: int) -> str | None:
     return session.scalar(select(RunRow.status).where(RunRow.id == run_id))
 
 
-def interrupt_unrecorded(session: Session, run_id: int, reason: str) -> bool:
-    """A running run whose worker returned without recording its end (its last write failed)
-    → interrupted, resumable from its last stored day. Only for a run of this server's pool
-    whose task has ended: then no worker holds it (a claim needs a queued run)."""
+def settle_unrecorded(session: Session, run_id: int, claim: str, reason: str) -> str | None:
+    """A run whose worker could not write to the database, still ``running`` under the
+    worker's ``claim`` → ``interrupted`` (resumable from its last stored day), or
+    ``cancelled`` if a cancel was requested. Guarded by the claim: a run claimed again since is
+    left alone. Returns the new status, None if nothing changed."""
+    cancel = session.scalar(
+        select(RunRow.cancel_requested).where(
+            RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running"
+        )
+    )
+    if cancel is None:
+        return None
+    status = "cancelled" if cancel else "interrupted"
     n = session.execute(
         update(RunRow)
-        .where(RunRow.id == run_id, RunRow.status == "running")
+        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
         .values(
-            status="interrupted",
+            status=status,
             claim=None,
             cancel_requested=False,
-            error=f"the worker could not record the run's progress ({reason}); POST .../resume",
+            finished_at=utcnow() if cancel else None,
+            error=None
+            if cancel
+            else f"the worker could not write to the database ({reason}); POST .../resume",
+        )
+    ).rowcount
+    if not n:
+        return None
+    data = {"status": status} if cancel else {"status": status, "reason": "database write failed"}
+    session.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
+    return status
+
+
+def fail_unclaimed(session: Session, run_id: int, attempts: int, reason: str) -> bool:
+    """A queued run that could not be claimed ``attempts`` times → ``failed`` (resumable)."""
+    n = session.execute(
+        update(RunRow)
+        .where(RunRow.id == run_id, RunRow.status == "queued")
+        .values(
+            status="failed",
+            finished_at=utcnow(),
+            error=f"could not be claimed in {attempts} attempts: the database was unavailable "
+            f"({reason}); POST .../resume",
         )
     ).rowcount
     if n:
         session.add(
-            EventRow(
-                run_id=run_id,
-                kind="run_finished",
-                day=None,
-                data={"status": "interrupted", "reason": "database write failed"},
-            )
+            EventRow(run_id=run_id, kind="run_finished", day=None, data={"status": "failed"})
         )
     return bool(n)
 

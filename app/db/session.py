@@ -8,6 +8,13 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 
+def db_reason(e: BaseException) -> str:
+    """The driver's message of a database error in one line (``OperationalError: database is
+    locked``), without the SQL statement SQLAlchemy appends."""
+    orig = getattr(e, "orig", None)
+    return f"{type(orig or e).__name__}: {orig or e}".splitlines()[0]
+
+
 def make_engine(url: str, busy_timeout_ms: int = 30_000) -> Engine:
     """An engine for ``url``; for SQLite, every connection uses WAL and waits for the lock.
 

@@ -107,6 +107,16 @@ def test_event_stream_follows_a_run_to_its_end(server) -> None:
         assert [d["id"] for _, d in _events(c, run_id, tail=1000)] == ids
         r = c.get(f"/runs/{run_id}/events", params={"tail": 1, "after": ids[0]})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "tail"
+        assert c.get("/runs/424242/events", params={"tail": 1, "after": 1}).status_code == 404
+        # a reconnecting EventSource keeps its URL (tail=1) and sends Last-Event-ID: it wins
+        with c.stream(
+            "GET",
+            f"/runs/{run_id}/events",
+            params={"tail": 1},
+            headers={"Last-Event-ID": str(ids[-4])},
+        ) as r:
+            again = [int(x[4:]) for x in r.iter_lines() if x.startswith("id: ")]
+        assert again == ids[-3:]
 
 
 def test_two_runs_write_at_once(server) -> None:
@@ -177,6 +187,7 @@ def test_days_plans_and_traces_agree_with_the_engine(server, first_run, referenc
         ).json()
         assert set(small["executed"]) == {"t", "soc"}
         assert len(small["executed"]["t"]) == 10  # at most max_points (was up to 11)
+        assert small["every"] is None and tr["every"] == 1  # evenly spaced rows: no stride
         full_t = tr["executed"]["t"]
         assert small["executed"]["t"][0] == full_t[0] and small["executed"]["t"][-1] == full_t[-1]
         assert set(small["executed"]["t"]) <= set(full_t)
@@ -430,14 +441,27 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
             b = c.post("/runs", json={**SMALL, "days": 1}).json()["id"]  # waits for the worker
             lock = sqlite3.connect(db_path, isolation_level=None)
             lock.execute("BEGIN IMMEDIATE")  # the write lock, as another writer would hold it
+            log_path = tmp_path / f"server-{srv.port}.log"
             try:
-                time.sleep(5.0)  # a's next day (~0.5 s each) fails, then b's claim
-                held = c.get(f"/runs/{a}/days").json()  # reads still work (WAL)
+                # hold the lock until a's next day write and then b's claim failed on it
+                t0 = time.monotonic()
+                while not all(f"run {r}: worker error" in log_path.read_text() for r in (a, b)):
+                    if c.get(f"/runs/{a}").json()["status"] != "running":  # reads work (WAL)
+                        break
+                    assert time.monotonic() - t0 < 120, "no worker hit the lock"
+                    time.sleep(0.1)
+                held = c.get(f"/runs/{a}/days").json()
                 assert c.get(f"/runs/{b}").json()["status"] == "queued"
+                # a request that must write is refused with a retry hint, and stores nothing
+                total = c.get("/runs").json()["total"]
+                r = c.post("/runs", json={**SMALL, "days": 1})
+                assert r.status_code == 503 and r.headers["retry-after"] == "5", r.text
+                assert "database is locked" in r.json()["detail"]
+                assert c.get("/runs").json()["total"] == total
             finally:
                 lock.rollback()
                 lock.close()
-            run_a = wait_for(c, a, finished, timeout=30)
+            run_a = wait_for(c, a, finished, timeout=60)
             if run_a["status"] == "succeeded":
                 pytest.skip("the run finished before the lock was taken")
             assert run_a["status"] == "interrupted", run_a
@@ -450,8 +474,8 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
             run_a = wait_for(c, a, finished)
             assert run_a["status"] == "succeeded", run_a["error"]
             assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == list(range(1, 21))
-        log = next(tmp_path.glob("server-*.log")).read_text()
-        assert f"run {b}: its claim failed" in log
+        log = log_path.read_text()
+        assert f"run {b}: its claim failed" in log and f"run {a}: its worker could not" in log
     finally:
         srv.stop()
 

@@ -1,0 +1,94 @@
+"""The run executor on its own: a real SQLite file, a real spawn pool, a real lock."""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+import time
+
+from app import executor as executor_module
+from app.db.migrate import upgrade
+from app.db.models import RunRow
+from app.db.session import make_engine, make_session_factory
+from app.executor import RunExecutor
+from app.runs import create_run
+from app.schemas.runs import RunCreate
+from app.settings import Settings
+
+
+def test_a_run_that_cannot_be_claimed_fails_after_the_attempts_and_keeps_its_row(
+    tmp_path, monkeypatch, caplog
+) -> None:
+    """The database stays locked past CLAIM_ATTEMPTS claims: the run becomes `failed` with
+    the reason (resumable), instead of retrying forever, once the watchdog can write."""
+    monkeypatch.setattr(executor_module, "CLAIM_ATTEMPTS", 3)
+    db_path = tmp_path / "hierctl.db"
+    url = f"sqlite:///{db_path}"
+    upgrade(url)
+    engine = make_engine(url, 100)
+    factory = make_session_factory(engine)
+    with factory.begin() as s:
+        run_id = create_run(s, RunCreate(preset="small", days=1), Settings()).id
+    lock = sqlite3.connect(db_path, isolation_level=None)
+    lock.execute("BEGIN IMMEDIATE")
+    caplog.set_level(logging.WARNING, logger="hierctl.executor")
+    ex = RunExecutor(url, workers=1, busy_timeout_ms=100, watch_s=0.05)
+    try:
+        ex.submit(run_id)
+        # two claims fail and are retried; the third fails too, and marking the run failed
+        # cannot be written either while the lock is held
+        t0 = time.monotonic()
+        while not (
+            caplog.text.count(f"run {run_id}: its claim failed") == 2
+            and "run watchdog: database unavailable" in caplog.text
+        ):
+            assert time.monotonic() - t0 < 60, caplog.text
+            time.sleep(0.05)
+        with factory() as s:
+            assert s.get(RunRow, run_id).status == "queued"  # nothing could be written
+        lock.rollback()
+        t0 = time.monotonic()
+        while True:
+            with factory() as s:
+                run = s.get(RunRow, run_id)
+                if run.status != "queued":
+                    break
+            assert time.monotonic() - t0 < 30, "the run was never settled"
+            time.sleep(0.05)
+        assert run.status == "failed", run.error
+        assert "could not be claimed in 3 attempts" in run.error
+        assert "database is locked" in run.error
+    finally:
+        lock.close()
+        ex.shutdown()
+        engine.dispose()
+
+
+def test_settling_an_unrecorded_run_is_guarded_by_the_claim_and_keeps_a_cancel(tmp_path) -> None:
+    from app.runs import settle_unrecorded
+
+    url = f"sqlite:///{tmp_path / 'hierctl.db'}"
+    upgrade(url)
+    engine = make_engine(url, 1000)
+    factory = make_session_factory(engine)
+    try:
+        with factory.begin() as s:
+            ids = [create_run(s, RunCreate(preset="small", days=1), Settings()).id for _ in "ab"]
+        with factory.begin() as s:
+            for rid, cancel in zip(ids, (False, True), strict=True):
+                run = s.get(RunRow, rid)
+                run.status, run.claim, run.cancel_requested = "running", f"c{rid}", cancel
+        with factory.begin() as s:
+            # another claim (the run was resumed and claimed again): left alone
+            assert settle_unrecorded(s, ids[0], "stale", "database is locked") is None
+            assert settle_unrecorded(s, ids[0], f"c{ids[0]}", "database is locked") == (
+                "interrupted"
+            )
+            assert settle_unrecorded(s, ids[1], f"c{ids[1]}", "database is locked") == "cancelled"
+        with factory() as s:
+            a, b = (s.get(RunRow, rid) for rid in ids)
+            assert (a.status, a.claim) == ("interrupted", None)
+            assert "database is locked" in a.error and "resume" in a.error
+            assert (b.status, b.cancel_requested) == ("cancelled", False)
+    finally:
+        engine.dispose()
