@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -50,6 +50,12 @@ class Settings(BaseSettings):
     events_poll_s: float = Field(
         0.25, gt=0, description="How often the event stream looks for new events [s]."
     )
+
+    @field_validator("database_url")
+    @classmethod
+    def _unset_if_empty(cls, v: str | None) -> str | None:
+        """``HIERCTL_DATABASE_URL=`` (empty) means unset, everywhere it is read."""
+        return v or None
 
     def url(self) -> str:
         """The database URL in force (creates the data directory for the SQLite default)."""

@@ -15,7 +15,7 @@ LogLevel = Literal["critical", "error", "warning", "info", "debug", "trace"]  # 
 
 def serve(
     host: Annotated[str, typer.Option(help="Interface to bind.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(min=1, max=65535, help="TCP port.")] = 8000,
+    port: Annotated[int, typer.Option(min=0, max=65535, help="TCP port (0: any free one).")] = 8000,
     workers: Annotated[int, typer.Option(min=1, help="Server (uvicorn) processes.")] = 1,
     run_workers: Annotated[
         int | None, typer.Option(min=1, help="Worker processes executing runs, per server.")

@@ -51,6 +51,8 @@ SERVE_CASES = [
     (["--log-level", "bogus"], {}, "Invalid value for '--log-level'"),
     (["--database-url", "notaurl"], {}, "not a usable SQLAlchemy URL 'notaurl'"),
     (["--data-dir", "FILE"], {}, "--data-dir: FILE is not a directory"),
+    # an empty HIERCTL_DATABASE_URL means unset, as Settings.url() reads it
+    (["--data-dir", "FILE"], {"HIERCTL_DATABASE_URL": ""}, "--data-dir: FILE is not a directory"),
 ]
 
 

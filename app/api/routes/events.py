@@ -63,13 +63,13 @@ async def events(
     last_event_id: Annotated[str | None, Header()] = None,
 ) -> StreamingResponse:
     factory = request.app.state.session_factory
-    if tail is not None and after:
-        raise InvalidInput("give `after` or `tail`, not both", field="tail")
 
     def begin() -> int:
-        """The id after which the stream starts (404 before the stream starts)."""
+        """The id after which the stream starts (404, then 422, before the stream starts)."""
         with factory() as s:
             ops.get_run(s, run_id)
+            if tail is not None and after:
+                raise InvalidInput("give `after` or `tail`, not both", field="tail")
             if tail is None:
                 return after
             # the newest event not sent: the (tail + 1)-th newest, none if fewer are stored

@@ -157,7 +157,7 @@ def get_trace(
         "day": day,
         "vehicle": vehicle,
         "n_steps": n,
-        "every": step,
+        "every": None if max_points and not every else step,  # max_points rows: not a stride
         "executed": {f: _col(cols[f][idx]) for f in names},
         "planned": {"pi1": pi1, "pi0": pi0},
         "traversals": traversals,
