@@ -8,15 +8,15 @@ once a day. As checks (the thresholds are ours where the paper gives a picture, 
 
 - ``d1``: every vehicle's day-1 plan serves 6 ± 1.5 customers;
 - ``rise`` (P_E 0.95): the mean customers planned over the last 5 days exceed day 1's;
-- ``safe`` (P_E 0.95): no vehicle runs out of charge;
+- ``safe`` (P_E 0.95): no vehicle runs out of charge in 20 days;
 - ``fast`` (P_E 0.5): Σ customers planned over days 2–7 exceed P_E 0.95's (day 2 is the
   first that can learn, eq. (pe) needs two samples; day 7 the paper's "first seven days");
 - ``fail`` (P_E 0.5): a vehicle runs out of charge within the first 14 days ("two weeks");
 - ``ondiv`` (P_E 0.5): fewer out-of-charge vehicle-days with ``on_divergence`` than ``never``.
 
 A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7, ``fail``
-without a failure before day 14) or that needs a run not given (``ondiv``) is ``None``, not a
-pass or a fail.
+without a failure before day 14, ``safe`` without one before day 20) or that needs a run not
+given (``ondiv``) is ``None``, not a pass or a fail.
 """
 
 from __future__ import annotations
@@ -30,13 +30,14 @@ DAY1_CUSTOMERS, DAY1_TOLERANCE = 6.0, 1.5
 RISE_WINDOW = 5  # last days averaged for `rise`
 FAST_DAYS = (2, 7)  # days summed for `fast`, inclusive
 FAIL_BY = 14  # `fail`: out of charge on or before this day
+SAFE_DAYS = 20  # `safe`: the paper's run, with no vehicle out of charge
 
 MARKS = {True: "✓", False: "✗", None: "–"}  # passed, failed, undecided
 
 CHECKS: dict[str, str] = {
     "d1": "day-1 customers per vehicle about six (6 ± 1.5)",
     "rise": "P_E 0.95: customers planned rise (last 5 days' mean above day 1)",
-    "safe": "P_E 0.95: no vehicle runs out of charge",
+    "safe": "P_E 0.95: no vehicle runs out of charge in 20 days",
     "fast": "P_E 0.5 rises faster at first (Σ planned on days 2–7 above P_E 0.95's)",
     "fail": "P_E 0.5: a plan fails (out of charge) within the first 14 days",
     "ondiv": "P_E 0.5: on_divergence strands fewer vehicle-days than never",
@@ -97,8 +98,12 @@ def paper_findings(
     else:
         passed["rise"], measured["rise"] = None, f"needs more than {RISE_WINDOW} days, ran {n}"
 
-    passed["safe"] = not any(a.strands)
     measured["safe"] = f"{sum(a.strands)} vehicle-days out of charge in {n} days"
+    if not any(a.strands) and n < SAFE_DAYS:  # none yet, but the paper's claim is 20 days
+        passed["safe"] = None
+        measured["safe"] += f"; needs {SAFE_DAYS} to show it"
+    else:
+        passed["safe"] = not any(a.strands)
 
     lo, hi = FAST_DAYS
     if min(len(a.planned), len(b.planned)) >= hi:

@@ -83,7 +83,9 @@ def test_reproduce_across_seeds_gives_each_worlds_findings(tmp_path) -> None:
     assert sum(f"runs {k}/4 (" in r.output for k in range(1, 5)) == 4  # a line per run
     many = json.loads((out / "findings.json").read_text())
     assert set(many["seeds"]) == {"0", "1"}
-    assert many["passing"]["safe"] == sum(s["passed"]["safe"] for s in many["seeds"].values())
+    assert many["passing"]["safe"] == sum(
+        s["passed"]["safe"] is True for s in many["seeds"].values()
+    )
     assert not (out / "pe095").exists()  # the multi-seed mode keeps no per-run files
     # the same world alone gives the same findings (runs are deterministic)
     one = tmp_path / "one"

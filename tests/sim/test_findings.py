@@ -40,7 +40,10 @@ def test_undecidable_checks_are_none_not_a_pass() -> None:
     f = paper_findings(short, short)
     assert f.passed["rise"] is None and f.passed["fast"] is None
     assert f.passed["ondiv"] is None and f.measured["ondiv"] == "no on_divergence run"
-    # no failure in 3 days cannot rule out one within 14; one on day 2 decides it
+    # no failure in 3 days cannot rule out one within 14 (nor show 20 safe days); a
+    # failure on day 2 decides both
+    assert f.passed["safe"] is None
+    assert paper_findings(_run([4, 4, 5], strand_days=(2,)), short).passed["safe"] is False
     assert f.passed["fail"] is None and f.measured["fail"].startswith("none in 3 days")
     assert paper_findings(short, _run([4, 4, 5], strand_days=(2,))).passed["fail"] is True
     assert f.lines()[1].startswith("– rise")
