@@ -483,7 +483,9 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
 def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
     """`kill -- -PGID` (or a service manager) signals the server and its run workers at once.
     An idle worker killed while it waits for a task held the pool's queue lock for good, and
-    the server then hung at shutdown; busy or idle, it must exit, and its runs resume."""
+    the server then hung at shutdown; busy or idle, it must exit, and its runs resume. (The
+    workers' SIGTERM handler makes that rare, the shutdown's kill after 10 s makes it exit
+    regardless: this test fails only if both are broken.)"""
     import os
 
     srv = Server(tmp_path, run_workers=2, new_session=True)
@@ -509,9 +511,8 @@ def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
 def test_an_idle_worker_killed_outright_does_not_hang_the_shutdown(tmp_path) -> None:
     """SIGKILL (the OOM killer) leaves no way to unwind: an idle worker may die holding the
     pool's queue lock, and Pool.terminate then waits for it forever. The server kills its
-    workers after a timeout and exits. (Whether the lock was held depends on the moment of
-    the kill: before the timeout, the server hung in 1 of 4 manual tries, so this test catches
-    a regression only some of the time.)"""
+    workers after a timeout and exits. (Without that kill the server hangs whenever a killed
+    worker held the lock, which one of the two idle workers does once both are up.)"""
     import os
     import subprocess
 
