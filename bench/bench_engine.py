@@ -1,6 +1,7 @@
 """Engine benchmark: the full 20-day paper run per P_E, wall time, real-time factor, shares.
 
-Run: .venv/bin/python -m bench.bench_engine   (writes section `engine` of docs/benchmarks.md)
+Run: .venv/bin/python -m bench.bench_engine [DAYS] [ROUNDS]   (writes section `engine` of
+docs/benchmarks.md; ROUNDS > 1 repeats each run and keeps the fastest, as the machine is shared)
 Runs are sequential (one core) so the shares are not distorted by a parallel run.
 """
 
@@ -71,35 +72,46 @@ def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, in
     return pairs, rises, same, same_rises, checked, below, below_alpha, beyond, worst
 
 
-def main(days: int = 20) -> None:
-    rows = []
-    for pe in (0.95, 0.5):
-        cfg = preset("paper").with_overrides(p_e=pe, days=days)
-        res = run(cfg)
-        t = res.timing
-        rows.append((pe, t, res.served_per_day(), level0_checks(res, cfg)))
-        print(f"P_E {pe}: wall {t.wall_s:.1f} s, rtf {t.real_time_factor:.0f}, served "
-              f"{res.served_per_day()}", flush=True)  # fmt: skip
+def main(days: int = 20, rounds: int = 1) -> None:
+    # runs are deterministic: every round gives the same result, only the wall time varies
+    # (a shared machine); the table keeps each P_E's fastest round, and lists all of them
+    best: dict[float, tuple] = {}
+    walls: dict[float, list[float]] = {0.95: [], 0.5: []}
+    for _ in range(rounds):
+        for pe in (0.95, 0.5):
+            cfg = preset("paper").with_overrides(p_e=pe, days=days)
+            res = run(cfg)
+            t = res.timing
+            walls[pe].append(t.wall_s)
+            if pe not in best or t.wall_s < best[pe][1].wall_s:
+                best[pe] = (pe, t, res.served_per_day(), level0_checks(res, cfg))
+            print(f"P_E {pe}: wall {t.wall_s:.1f} s, rtf {t.real_time_factor:.0f}, served "
+                  f"{res.served_per_day()}", flush=True)  # fmt: skip
+    rows = [best[0.95], best[0.5]]
     lines = [
         "## Engine (sim)",
         "",
         machine_line(),
         "",
-        f"The full `paper` preset ({days} days, 2 vehicles, 20 customers), one run per P_E, "
-        "`never` re-planning, traces recorded. Target: ≤ 60 s wall per run. Real-time factor = "
+        f"The full `paper` preset ({days} days, 2 vehicles, 20 customers), `never` re-planning, "
+        f"traces recorded; {rounds} round(s) per P_E, alternating, the table shows each P_E's "
+        "fastest (every round computes the same run; *rounds* lists each round's wall time). "
+        "Target: ≤ 60 s wall per run. Real-time factor = "
         "simulated vehicle-seconds (both vehicles, start of day to end of tour) per wall second. "
         "Shares: Level 0 = SA0/DM0 calls (batch OCP + LMPC steps), Level 1 = SA1/DM1 calls "
         "(day plans, arrival events, re-plans), plant = true-plant steps, engine = the rest "
         "(SimPy events, recording, result assembly).",
         "",
-        "| P_E | wall [s] | target | control steps | sim. vehicle-s | real-time factor | "
-        "Level 0 | Level 1 | plant | engine |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| P_E | wall [s] | rounds [s] | target | control steps | sim. vehicle-s | "
+        "real-time factor | Level 0 | Level 1 | plant | engine |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for pe, t, _, _ in rows:
         w = t.wall_s
+        each = ", ".join(f"{x:.1f}" for x in walls[pe])
         lines.append(
-            f"| {pe:g} | {w:.1f} | {'met' if w <= TARGET_S else 'MISSED'} | {t.control_steps} | "
+            f"| {pe:g} | {w:.1f} | {each} | {'met' if w <= TARGET_S else 'MISSED'} | "
+            f"{t.control_steps} | "
             f"{t.simulated_vehicle_s:.0f} | {t.real_time_factor:.0f}× | "
             f"{100 * t.level0_s / w:.0f} % | {100 * t.level1_s / w:.0f} % | "
             f"{100 * t.plant_s / w:.1f} % | {100 * t.engine_s / w:.1f} % |"
@@ -124,9 +136,11 @@ def main(days: int = 20) -> None:
             f"| {pe:g} | {pairs} | {rises} | {same} | {same_rises} | {checked} | {below} | "
             f"{b_alpha} | {bey} | {worst:.3f} |"
         )
-    lines += ["", "Reproduce: `.venv/bin/python -m bench.bench_engine`."]
+    lines += ["", f"Reproduce: `.venv/bin/python -m bench.bench_engine {days} {rounds}`."]
     write_section("engine", "\n".join(lines))
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 20)
+    main(
+        int(sys.argv[1]) if len(sys.argv) > 1 else 20, int(sys.argv[2]) if len(sys.argv) > 2 else 1
+    )
