@@ -22,11 +22,18 @@ from sqlalchemy.orm import Session
 
 from app.db.session import db_reason, make_engine, make_session_factory
 from app.runner import DatabaseUnavailable, execute_run
-from app.runs import fail_unclaimed, interrupt_dead_workers, run_status, settle_unrecorded
+from app.runs import (
+    fail_unclaimed,
+    interrupt_dead_workers,
+    run_status,
+    run_statuses,
+    settle_unrecorded,
+)
 
 RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim failed
 CLAIM_ATTEMPTS = 10  # then the run fails (resumable): ~6 min of an unavailable database
 TERMINATE_TIMEOUT_S = 10.0  # how long shutdown waits for the pool to stop before killing it
+STUCK_S = 60.0  # a run handed to an idle pool and not claimed for this long: the pool is stuck
 
 log = logging.getLogger("hierctl.executor")
 
@@ -65,6 +72,7 @@ class RunExecutor:
         busy_timeout_ms: int = 30_000,
         nice: int = 0,
         watch_s: float = 2.0,
+        stuck_s: float = STUCK_S,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers: need at least 1, got {workers}")
@@ -73,20 +81,25 @@ class RunExecutor:
         self.busy_timeout_ms = busy_timeout_ms
         self.nice = nice
         self.watch_s = watch_s
+        self.stuck_s = stuck_s
         self._stop = threading.Event()
         self._watcher: threading.Thread | None = None
         self._pool: Pool | None = None
         self._submitted: set[int] = set()
         self._tasks: dict[int, AsyncResult] = {}  # the latest task of each run, until settled
         self._retries: dict[int, tuple[int, float]] = {}  # run: (claims failed, next try at)
+        self._dispatched_at: dict[int, float] = {}  # run: when its latest task was handed over
         self._lock = threading.Lock()
         self._closed = False
 
+    def _new_pool(self) -> Pool:
+        return mp.get_context("spawn").Pool(
+            self.workers, initializer=_init_worker, initargs=(self.nice,)
+        )
+
     def start(self) -> None:
         if self._pool is None:
-            self._pool = mp.get_context("spawn").Pool(
-                self.workers, initializer=_init_worker, initargs=(self.nice,)
-            )
+            self._pool = self._new_pool()
             self._stop.clear()
             self._watcher = threading.Thread(target=self._watch, name="run-watchdog", daemon=True)
             self._watcher.start()
@@ -117,12 +130,17 @@ class RunExecutor:
             if self._closed:  # a retry from the watchdog while the server stops: stays queued
                 return
             self.start()
-            assert self._pool is not None
-            self._tasks[run_id] = self._pool.apply_async(
-                execute_run,
-                (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
-                error_callback=lambda e: log.error("run %s: worker error: %s", run_id, e),
-            )
+            self._apply(run_id)
+
+    def _apply(self, run_id: int) -> None:
+        """Hand the run to the pool (the lock held)."""
+        assert self._pool is not None
+        self._tasks[run_id] = self._pool.apply_async(
+            execute_run,
+            (run_id, self.database_url, self.busy_timeout_ms, os.getpid()),
+            error_callback=lambda e: log.error("run %s: worker error: %s", run_id, e),
+        )
+        self._dispatched_at[run_id] = time.monotonic()
 
     def _watch(self) -> None:
         """Every ``watch_s``: runs whose worker process died become interrupted, and runs whose
@@ -144,6 +162,8 @@ class RunExecutor:
                         log.error("runs %s: their worker process died; interrupted", dead)
                     with factory.begin() as s:
                         self._settle_failed_tasks(s)
+                    with factory() as s:
+                        self._restart_if_stuck(s)
                 except OperationalError as e:  # e.g. locked by another writer: next tick
                     log.warning("run watchdog: database unavailable (%s); retrying", db_reason(e))
                 except Exception:  # keep watching through any other transient error
@@ -166,6 +186,7 @@ class RunExecutor:
                 else:
                     del self._tasks[run_id]
                     self._retries.pop(run_id, None)
+                    self._dispatched_at.pop(run_id, None)
         return failed
 
     def _forget(self, run_id: int, task: AsyncResult) -> bool:
@@ -175,6 +196,7 @@ class RunExecutor:
                 return False
             del self._tasks[run_id]
             self._retries.pop(run_id, None)
+            self._dispatched_at.pop(run_id, None)
             return True
 
     def _settle_failed_tasks(self, s: Session) -> None:
@@ -232,6 +254,47 @@ class RunExecutor:
                 self._retries[run_id] = (attempts, 0.0)
             self._dispatch(run_id)
 
+    def _restart_if_stuck(self, s: Session) -> None:
+        """Replace a pool that takes no work: a run handed over more than ``stuck_s`` ago is
+        still queued while none of this server's runs is running.
+
+        A worker killed outright while idle (the OOM killer) leaves the pool's queue lock
+        held, and one stopped or hung while idle holds it too: the other workers wait for the
+        lock forever and no run would start again before a restart. The old pool is stopped
+        (its workers killed after :data:`TERMINATE_TIMEOUT_S`) and its runs handed to a new one.
+        """
+        now = time.monotonic()
+        with self._lock:
+            waiting = {
+                run_id
+                for run_id, task in self._tasks.items()
+                if not task.ready() and now - self._dispatched_at.get(run_id, now) > self.stuck_s
+            }
+        if not waiting:
+            return
+        status = run_statuses(s, self.submitted)
+        if "running" in status.values():  # the workers are busy, not stuck
+            return
+        stuck = sorted(r for r in waiting if status.get(r) == "queued")
+        if not stuck:
+            return
+        log.error(
+            "runs %s were handed to the run workers more than %.0f s ago and none has started "
+            "while no run is running: the pool is stuck (a worker killed or hung while idle "
+            "holds its queue lock); replacing it",
+            stuck,
+            self.stuck_s,
+        )
+        with self._lock:  # held throughout: no submit may start a pool meanwhile
+            if self._closed or self._pool is None:
+                return
+            old, self._pool = self._pool, None
+            _stop_pool(old)
+            self._pool = self._new_pool()
+            for run_id, task in list(self._tasks.items()):
+                if not task.ready() and status.get(run_id) == "queued":
+                    self._apply(run_id)
+
     def shutdown(self) -> None:
         """Stop the workers now; their runs are marked interrupted by the caller."""
         with self._lock:
@@ -242,15 +305,19 @@ class RunExecutor:
             self._watcher = None
         if self._pool is not None:
             pool, self._pool = self._pool, None
-            pool.close()
-            stopper = threading.Thread(target=lambda: (pool.terminate(), pool.join()), daemon=True)
-            stopper.start()
-            stopper.join(TERMINATE_TIMEOUT_S)
-            if stopper.is_alive():
-                # a worker SIGKILLed while idle (the OOM killer) died holding the pool's queue
-                # lock: terminate() waits for it forever. Kill the workers so the server exits
-                log.error(
-                    "run workers did not stop within %.0f s; killing them", TERMINATE_TIMEOUT_S
-                )
-                for child in mp.active_children():
-                    child.kill()
+            _stop_pool(pool)
+
+
+def _stop_pool(pool: Pool) -> None:
+    """Stop ``pool`` and its workers now. If it has not stopped within
+    :data:`TERMINATE_TIMEOUT_S` (a worker SIGKILLed, stopped or hung while idle holds the
+    pool's queue lock: ``terminate`` waits for it forever), kill every child process: the
+    caller makes sure no other pool exists at that moment."""
+    pool.close()
+    stopper = threading.Thread(target=lambda: (pool.terminate(), pool.join()), daemon=True)
+    stopper.start()
+    stopper.join(TERMINATE_TIMEOUT_S)
+    if stopper.is_alive():
+        log.error("run workers did not stop within %.0f s; killing them", TERMINATE_TIMEOUT_S)
+        for child in mp.active_children():
+            child.kill()

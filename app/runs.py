@@ -340,6 +340,15 @@ def interrupt_dead_workers(session: Session, run_ids: Iterable[int]) -> list[int
     return dead
 
 
+def run_statuses(session: Session, run_ids: Iterable[int]) -> dict[int, str]:
+    """Status of each run that exists."""
+    ids = list(run_ids)
+    if not ids:
+        return {}
+    rows = session.execute(select(RunRow.id, RunRow.status).where(RunRow.id.in_(ids)))
+    return {run_id: status for run_id, status in rows}
+
+
 def run_status(session: Session, run_id: int) -> str | None:
     """The run's status, None if it does not exist."""
     return session.scalar(select(RunRow.status).where(RunRow.id == run_id))

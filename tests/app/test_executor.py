@@ -92,3 +92,39 @@ def test_settling_an_unrecorded_run_is_guarded_by_the_claim_and_keeps_a_cancel(t
             assert (b.status, b.cancel_requested) == ("cancelled", False)
     finally:
         engine.dispose()
+
+
+def test_a_pool_whose_idle_worker_hangs_is_replaced_and_the_run_executes(tmp_path) -> None:
+    """A worker stopped (SIGSTOP: hung) while idle keeps the pool's queue lock: no task is
+    picked up again. The watchdog sees a run handed over long ago, still queued, and none
+    running, and replaces the pool; the run then executes."""
+    import multiprocessing as mp
+    import os
+    import signal
+
+    url = f"sqlite:///{tmp_path / 'hierctl.db'}"
+    upgrade(url)
+    engine = make_engine(url, 1000)
+    factory = make_session_factory(engine)
+    ex = RunExecutor(url, workers=1, watch_s=0.2, stuck_s=3.0)
+    try:
+        ex.start()
+        (worker,) = mp.active_children()
+        time.sleep(5.0)  # spawned, engine imported, waiting for a task: holds the lock
+        os.kill(worker.pid, signal.SIGSTOP)
+        with factory.begin() as s:
+            run_id = create_run(s, RunCreate(preset="small", days=1), Settings()).id
+        ex.submit(run_id)
+        t0 = time.monotonic()
+        while True:
+            with factory() as s:
+                status = s.get(RunRow, run_id).status
+            if status not in ("queued", "running"):
+                break
+            assert time.monotonic() - t0 < 90, f"run still {status}"
+            time.sleep(0.2)
+        assert status == "succeeded"
+        assert not worker.is_alive()  # the hung worker was killed with its pool
+    finally:
+        ex.shutdown()
+        engine.dispose()
