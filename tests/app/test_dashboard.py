@@ -152,7 +152,8 @@ def launched(browser, server: Server, tmp_path_factory) -> dict:
         seed="1",
         days=str(DAYS),
         customers="4",
-        config='{"world": {"grid_size": 100, "time_limit": 300}}',
+        # focus edge (0, 1): driven on this world (the small preset's (0, 3) is not)
+        config='{"world": {"grid_size": 100, "time_limit": 300}, "focus_edge": [0, 1]}',
     )
     pg.click("#f-submit")
     pg.wait_for_selector("#run-title:has-text('Run #')", timeout=30_000)
@@ -390,19 +391,24 @@ def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -
     failing = next(n for n in served if n.startswith(f"#{other} "))
     assert minsoc[f"{failing} failures"]["x"] == fail_days
     assert drawn(page, "cmp-failures", ".bars path") >= 1
-    # the first run's focus edge as each run learned it
+    # the first run's focus edge as each run on its world learned it (on another world the
+    # same node ids are another edge: left out, and the chart says so)
     i, j = sorted(launched_focus(server, ids[0]))
     bounds = chart(page, "cmp-bounds", key)
     with api(server) as c:
+        world = {rid: c.get(f"/runs/{rid}").json()["world_id"] for rid in ids}
+        assert world[ids[0]] != world[ids[1]]  # the small preset's world, and a 4-customer one
         for name in served:
             rid = int(name.split()[0].removeprefix("#"))
             e = c.get(f"/runs/{rid}/edges/{i}/{j}").json()["bounds"]
-            if not e:  # the run never drove that edge: nothing drawn for it
+            if not e or world[rid] != world[ids[0]]:  # not drawn for it
                 assert name not in bounds
                 continue
             assert close(bounds[name]["y"], [b["time_hi"] for b in e])
             assert close(bounds[f"{name} energy"]["y"], [b["energy_hi"] for b in e])
     assert bounds  # the first run drove its own focus edge
+    note = page.evaluate("() => document.getElementById('cmp-bounds').layout.annotations[0].text")
+    assert note.endswith("1 run on other worlds left out")
     assert drawn(page, "cmp-served", ".scatterlayer .point") >= 4
     rows = page.locator("#compare-table tbody tr")
     assert rows.count() == 2
@@ -496,6 +502,74 @@ def test_cancel_from_the_list(page, server) -> None:
     with api(server) as c:
         run = c.get(f"/runs/{rid}").json()
     assert run["status"] == "cancelled" and run["progress"]["days_done"] < 30
+
+
+def test_an_active_run_offers_cancel_not_extend_and_shows_a_pending_cancel(page, server) -> None:
+    with api(server) as c:
+        rid = c.post("/runs", json={**SMALL, "days": 30}).json()["id"]
+        wait_for(c, rid, lambda r: r["status"] == "running", timeout=120)
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    page.evaluate(f"() => window.hierctl.openRun({rid})")
+    page.wait_for_selector("#run-status:has-text('running')", timeout=TIMEOUT_MS)
+    assert page.is_visible("#run-cancel")
+    assert not page.is_visible("#extend-box")  # was shown: CSS display:flex beat [hidden]
+    assert not page.is_visible("#run-delete")
+    page.click("#run-cancel")
+    page.wait_for_selector("#run-meta:has-text('cancel requested')", timeout=TIMEOUT_MS)
+    page.wait_for_selector("#run-status:has-text('cancelled')", timeout=TIMEOUT_MS)
+    assert page.is_visible("#extend-box")  # stopped: it can be extended now
+
+
+def test_a_failed_vehicle_day_stays_in_view(page, server) -> None:
+    with api(server) as c:
+        rid = c.post("/runs", json=FAILING).json()["id"]
+        wait_for(c, rid, finished, timeout=300)
+        days = c.get(f"/runs/{rid}/days").json()
+    fails = [(d["day"], v["vehicle"]) for d in days for v in d["vehicles"] if v["stranded"]]
+    assert fails, f"{FAILING} no longer fails: choose a config that does"
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    page.evaluate(f"() => window.hierctl.openRun({rid})")
+    day, vehicle = fails[0]
+    page.wait_for_selector(
+        f"#run-failures:has-text('day {day} v{vehicle} out of charge')", timeout=TIMEOUT_MS
+    )
+
+
+def test_a_link_to_a_missing_run_clears_the_view(page, server) -> None:
+    page.evaluate("() => { location.hash = '#run-987654'; }")
+    page.wait_for_selector("#run-empty:has-text('Run #987654 does not exist')", timeout=30_000)
+    assert not page.is_visible("#run-info") and not page.is_visible("#run-charts")
+
+
+def test_continue_from_fills_in_the_sources_seed_p_e_and_replan(page, server) -> None:
+    with api(server) as c:
+        src = c.post("/runs", json={**FAILING, "days": 1, "replan": "on_divergence"}).json()
+        wait_for(c, src["id"], finished, timeout=300)
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    page.wait_for_selector(f"#f-continue option[value='{src['id']}']", state="attached")
+    page.select_option("#f-continue", str(src["id"]))
+    assert page.input_value("#f-p_e") == "0.2" and page.input_value("#f-replan") == "on_divergence"
+    assert page.input_value("#f-seed") == "1" and page.is_disabled("#f-seed")
+    page.fill("#f-days", "1")
+    page.click("#f-submit")
+    page.wait_for_selector("#run-meta:has-text('continues #')", timeout=30_000)
+    rid = int(page.inner_text("#run-title").removeprefix("Run #"))
+    with api(server) as c:
+        run = c.get(f"/runs/{rid}").json()
+        assert (run["p_e"], run["replan"], run["seed"]) == (0.2, "on_divergence", 1)
+        assert run["continue_from"] == src["id"]
+        wait_for(c, rid, finished, timeout=300)
+    page.select_option("#f-continue", "")
+    assert not page.is_disabled("#f-seed")
+
+
+def test_compare_with_nothing_ticked_shows_no_empty_charts(page, server) -> None:
+    page.evaluate(
+        "() => { window.hierctl.state.compare.clear(); window.hierctl.showView('compare'); }"
+    )
+    page.evaluate("() => window.hierctl.renderCompare()")
+    assert page.inner_text("#compare-hint").startswith("Tick two or more runs")
+    assert not page.is_visible("#compare-charts")
 
 
 def test_page_and_assets_are_served(server) -> None:

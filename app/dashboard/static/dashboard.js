@@ -130,6 +130,12 @@ async function refreshRuns() {
   $("runs-total").textContent = `(${page.total})`;
   const body = $("runs-table").querySelector("tbody");
   body.replaceChildren(...page.items.map(runRow));
+  if (page.total > page.items.length) {
+    const more = document.createElement("tr");
+    more.innerHTML = `<td colspan="7" class="muted">the newest ${page.items.length} of
+      ${page.total} runs; open an older one by its id: <code>#run-ID</code> in the address</td>`;
+    body.appendChild(more);
+  }
   const sel = $("f-continue");
   const keep = sel.value;
   sel.replaceChildren(new Option("— fresh history —", ""),
@@ -139,7 +145,8 @@ async function refreshRuns() {
   const cur = page.items.find((r) => r.id === state.runId);
   if (cur && state.run) {
     const changed = cur.status !== state.run.status
-      || cur.progress.days_done !== state.run.progress.days_done;
+      || cur.progress.days_done !== state.run.progress.days_done
+      || cur.cancel_requested !== state.run.cancel_requested;
     if (changed) await refreshRun();
   }
   // redraw compare while a compared run is active, and once more when the last one ends
@@ -185,6 +192,7 @@ function runRow(r) {
 async function cancelRun(id) {
   try {
     await api(`/runs/${id}/cancel`, { method: "POST" });
+    if (id === state.runId) $("run-live").textContent = "cancel requested: the run stops at the end of its current day";
   } catch (e) {
     $("run-live").textContent = `cancel #${id}: ${e.message}`;
   }
@@ -263,6 +271,7 @@ function formBody() {
   if (v("f-continue")) {
     body.continue_from = Number(v("f-continue"));
     delete body.preset; // a continuation runs on its source's config
+    delete body.seed; // ... and on its world (the form shows the source's seed)
   }
   return body;
 }
@@ -397,10 +406,28 @@ async function refreshRun() {
   return ctl.promise;
 }
 
+// the open run is gone (deleted elsewhere, or a link to an id that never existed)
+function showMissing(id) {
+  state.runId = null;
+  state.run = null;
+  closeEvents();
+  $("run-info").hidden = true;
+  $("run-charts").hidden = true;
+  $("run-empty").hidden = false;
+  $("run-empty").textContent = `Run #${id} does not exist (deleted?). Launch a run or pick one from the list.`;
+  document.querySelectorAll("tr.run-row.selected").forEach((tr) => tr.classList.remove("selected"));
+}
+
 async function loadRun() {
   const id = state.runId;
   if (id == null) return;
-  const run = await api(`/runs/${id}`);
+  let run;
+  try {
+    run = await api(`/runs/${id}`);
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 404 && id === state.runId) { showMissing(id); return; }
+    throw e;
+  }
   if (id !== state.runId) return;
   const first = state.run == null;
   state.run = run;
@@ -418,6 +445,7 @@ async function loadRun() {
 function renderRunHead(first) {
   const run = state.run;
   $("run-empty").hidden = true;
+  $("run-empty").textContent = "Launch a run or pick one from the list.";
   $("run-info").hidden = false;
   $("run-title").textContent = `Run #${run.id}`;
   const badge = $("run-status");
@@ -429,7 +457,15 @@ function renderRunHead(first) {
     + `${count(w.n_vehicles, "vehicle")}`
     + ` · day ${run.progress.days_done}/${run.progress.days_total}`
     + (run.continue_from ? ` · continues #${run.continue_from}` : "")
+    + (run.cancel_requested ? " · cancel requested (at the end of the current day)" : "")
     + (run.error ? ` · error: ${run.error}` : "");
+  // failures stay in view: the live line shows each event only until the next one
+  const fails = state.days.flatMap((d) => d.vehicles.filter((v) => v.failed).map((v) =>
+    `day ${d.day} v${v.vehicle} ${v.stranded ? "out of charge" : v.late ? "late" : "failed"}`));
+  $("run-failures").hidden = !fails.length;
+  $("run-failures").textContent = fails.length
+    ? `${count(fails.length, "vehicle-day")} failed: ${fails.slice(0, 6).join(", ")}${fails.length > 6 ? ", …" : ""}`
+    : "";
   // day slider over the stored days; follow the newest day while the run executes
   const slider = $("day-slider");
   const dayNums = state.days.map((d) => d.day);
@@ -791,14 +827,18 @@ async function renderCompare() {
   $("compare-hint").textContent = ids.length < 2
     ? "Tick two or more runs in the list."
     : `Runs ${ids.map((i) => "#" + i).join(", ")} overlaid by day.`;
+  $("compare-charts").hidden = ids.length === 0; // no empty axes before a run is ticked
   const runs = await Promise.all(ids.map(async (id) => ({
     run: state.runs.find((r) => r.id === id) || (await api(`/runs/${id}`)),
     days: await api(`/runs/${id}/days`),
   })));
-  // the focus edge of the first run, learned by each run (same world or not: same node ids)
+  // the focus edge of the first run, learned by the runs on its world (on another world the
+  // same node ids are another edge)
   const focus = runs.length ? runs[0].run.config.focus_edge : null;
-  const edges = focus ? await Promise.all(runs.map(({ run }) =>
-    api(`/runs/${run.id}/edges/${focus[0]}/${focus[1]}`).catch(() => null))) : [];
+  const world0 = runs.length ? runs[0].run.world_id : null;
+  const edges = focus ? await Promise.all(runs.map(({ run }) => (run.world_id !== world0 ? null
+    : api(`/runs/${run.id}/edges/${focus[0]}/${focus[1]}`).catch(() => null)))) : [];
+  const otherWorlds = runs.filter(({ run }) => run.world_id !== world0).length;
   const served = [];
   const minsoc = [];
   const minPlanned = [];
@@ -863,7 +903,8 @@ async function renderCompare() {
       xaxis: { ...xa, domain: [0, 0.44] }, xaxis2: { ...xa, domain: [0.56, 1] },
       yaxis: axis("upper time bound T̄ [s]"), yaxis2: axis("upper energy bound Ē [SOC %]"),
       margin: { l: 60, r: 16, t: 28, b: 48 },
-      annotations: focus ? [{ text: `edge ${Math.min(...focus)}–${Math.max(...focus)} (focus edge of #${runs[0].run.id})`,
+      annotations: focus ? [{ text: `edge ${Math.min(...focus)}–${Math.max(...focus)} (focus edge of #${runs[0].run.id})`
+          + (otherWorlds ? `; ${count(otherWorlds, "run")} on other worlds left out` : ""),
         xref: "paper", yref: "paper", x: 0, y: 1.01, xanchor: "left", yanchor: "bottom",
         showarrow: false, font: { color: "#6b7488", size: 11 } }] : [],
     }), key),
@@ -930,6 +971,15 @@ function debounce(fn, ms) {
 
 async function main() {
   $("run-form").addEventListener("submit", submitForm);
+  // continuing a run: start from its seed (fixed: its world), P_E and re-planning
+  $("f-continue").addEventListener("change", (ev) => {
+    const src = state.runs.find((r) => r.id === Number(ev.target.value));
+    $("f-seed").disabled = Boolean(src);
+    if (!src) return;
+    $("f-seed").value = src.seed;
+    $("f-p_e").value = src.p_e;
+    $("f-replan").value = src.replan;
+  });
   $("f-pair").addEventListener("click", () => launchPair().catch(report));
   document.querySelectorAll(".tab").forEach((b) => b.addEventListener("click", () => showView(b.dataset.view)));
   const redrawDay = debounce(() => {
@@ -983,9 +1033,10 @@ async function main() {
   await loadPresets();
   const runs = await refreshRuns();
   schedulePoll();
+  // the linked run, even if older than the listed newest ones (openRun fetches it by id)
   const fromHash = Number(location.hash.replace("#run-", ""));
-  const pick = runs.find((r) => r.id === fromHash) || runs[0];
-  if (pick) await openRun(pick.id);
+  const pick = fromHash > 0 ? fromHash : runs[0] && runs[0].id;
+  if (pick) await openRun(pick);
   document.body.dataset.ready = "1";
 }
 
