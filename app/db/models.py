@@ -60,7 +60,8 @@ class RunRow(Base):
     """One run: its config, status and progress. Days are numbered first_day .. last_day."""
 
     __tablename__ = "runs"
-    __table_args__ = (Index("ix_runs_status", "status"),)
+    # AUTOINCREMENT: a deleted run's id is never handed out again (migration 0003)
+    __table_args__ = (Index("ix_runs_status", "status"), {"sqlite_autoincrement": True})
 
     id: Mapped[int] = mapped_column(primary_key=True)
     world_id: Mapped[int] = mapped_column(ForeignKey("worlds.id"))

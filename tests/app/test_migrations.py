@@ -13,7 +13,7 @@ from app.db.migrate import current, upgrade
 from app.db.models import Base
 from app.db.session import make_engine
 
-HEAD = "0002"
+HEAD = "0003"
 
 
 def test_models_and_migrations_agree(tmp_path) -> None:
@@ -73,6 +73,36 @@ def test_upgrading_a_stored_history_keeps_every_row(tmp_path) -> None:
         )
     assert rows == [(d, 0, j, d) for d in (0, 1, 2) for j in (1, 2)]
     assert "ix_edge_bounds_run_edge_day" in plan
+    with sqlite3.connect(path) as db:
+        (sql,) = db.execute("SELECT sql FROM sqlite_master WHERE name = 'runs'").fetchone()
+        run = db.execute("SELECT id, status, days_done FROM runs").fetchall()
+    assert "AUTOINCREMENT" in sql  # 0003 copied the table; the run and its bounds stayed
+    assert run == [(1, "succeeded", 2)]
+
+
+def test_a_deleted_runs_id_is_never_given_to_another(tmp_path) -> None:
+    from app.db.models import RunRow
+    from app.db.session import make_session_factory
+    from app.runs import create_run, delete_run
+    from app.schemas.runs import RunCreate
+    from app.settings import Settings
+
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    upgrade(url)
+    engine = make_engine(url)
+    factory = make_session_factory(engine)
+    new = RunCreate(preset="small", days=1)
+    with factory.begin() as s:
+        ids = [create_run(s, new, Settings()).id for _ in range(2)]
+    with factory.begin() as s:
+        run = s.get(RunRow, ids[1])
+        run.status = "succeeded"
+        s.flush()
+        delete_run(s, run)  # the newest run: its id used to come back
+    with factory.begin() as s:
+        again = create_run(s, new, Settings()).id
+    engine.dispose()
+    assert ids == [1, 2] and again == 3
 
 
 def test_downgrade_removes_the_schema(tmp_path) -> None:
