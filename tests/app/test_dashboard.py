@@ -572,6 +572,25 @@ def test_compare_with_nothing_ticked_shows_no_empty_charts(page, server) -> None
     assert not page.is_visible("#compare-charts")
 
 
+def test_the_comparison_with_days_empty_asks_first(page, server) -> None:
+    with api(server) as c:
+        before = c.get("/runs").json()["total"]
+    page.fill("#f-days", "")
+    asked = []
+    page.once("dialog", lambda d: (asked.append(d.message), d.dismiss()))
+    page.click("#f-pair")
+    page.wait_for_timeout(500)
+    assert asked and "full length" in asked[0]
+    with api(server) as c:
+        assert c.get("/runs").json()["total"] == before  # dismissed: nothing launched
+
+
+def test_count_axes_tick_whole_numbers(launched, server) -> None:
+    pg = launched["page"]
+    dtick = pg.evaluate("() => document.getElementById('chart-served').layout.yaxis.dtick")
+    assert dtick == 1  # a few customers: one tick per customer, no 0.2, 0.4 …
+
+
 def test_page_and_assets_are_served(server) -> None:
     r = httpx.get(server.url + "/")
     assert r.status_code == 200 and "text/html" in r.headers["content-type"]

@@ -64,6 +64,13 @@ function axis(title, extra = {}) {
     ticks: "outside", tickcolor: "#cbd5e1", automargin: true, ...extra };
 }
 
+// count axes: whole numbers only (plotly would tick 0.2, 0.4 … on a range of all zeros)
+function countAxis(title, values) {
+  const top = Math.max(0, ...values.filter((x) => x != null));
+  return axis(title, { rangemode: "tozero", ...(top <= 10 ? { dtick: 1 } : {}),
+    ...(top === 0 ? { range: [0, 1] } : {}) });
+}
+
 function layout(extra = {}) {
   return {
     margin: { l: 60, r: 16, t: 16, b: 48 },
@@ -307,6 +314,10 @@ async function launchPair() {
     if (body.continue_from !== undefined) {
       throw new ApiError(0, { detail: "continue_from: the comparison learns from day 1; "
         + "choose a fresh history", errors: [{ field: "continue_from", reason: "must be empty" }] });
+    }
+    if (body.days === undefined && !confirm(
+      "Days is empty: launch the three runs for the preset's full length (20 days on the paper preset)?")) {
+      return;
     }
     const ids = [];
     for (const [p_e, replan] of PAIR) {
@@ -576,7 +587,7 @@ function renderPerDay() {
     line: { color: FAIL, width: 1, dash: "dot" } };
   return Promise.all([
     draw("chart-served", served, layout({ barmode: "stack", xaxis: xa, shapes,
-      yaxis: axis("customers served [count]", { rangemode: "tozero" }) }), key),
+      yaxis: countAxis("customers served [count]", days.map((d) => d.customers_planned)) }), key),
     draw("chart-minsoc", minsoc, layout({ xaxis: xa, shapes: [...shapes, resLine],
       yaxis: socAxis("minimum SOC [%]", [reserve, ...minsoc.flatMap((t) => t.y)]) }), key),
   ]);
@@ -891,7 +902,8 @@ async function renderCompare() {
   const nDays = Math.max(0, ...runs.map(({ days }) => days.length));
   const xa = axis("day", { dtick: nDays > 25 ? undefined : 1 });
   await Promise.all([
-    draw("cmp-served", served, layout({ xaxis: xa, yaxis: axis("customers served [count]", { rangemode: "tozero" }) }), key),
+    draw("cmp-served", served, layout({ xaxis: xa,
+      yaxis: countAxis("customers served [count]", served.flatMap((t) => t.y)) }), key),
     draw("cmp-minsoc", minsoc, layout({ xaxis: xa,
       yaxis: socAxis("minimum actual SOC [%]", minsoc.flatMap((t) => t.y)) }), key),
     draw("cmp-failures", failures, layout({ barmode: "group", xaxis: xa,
