@@ -218,13 +218,15 @@ class RunExecutor:
                     log.error("run %s: its task failed outside the run: %s", run_id, exc)
                 continue
             if exc.claim is not None:
-                if self._forget(run_id, task):
-                    status = settle_unrecorded(s, run_id, exc.claim, exc.reason)
-                    if status:
-                        log.error(
-                            "run %s: its worker could not write to the database (%s); %s",
-                            run_id, exc.reason, status,
-                        )  # fmt: skip
+                # settle first, forget after: while the database is still locked the update
+                # raises, and the task stays tracked for the next tick (the claim guards a
+                # run claimed again meanwhile)
+                status = settle_unrecorded(s, run_id, exc.claim, exc.reason)
+                if self._forget(run_id, task) and status:
+                    log.error(
+                        "run %s: its worker could not write to the database (%s); %s",
+                        run_id, exc.reason, status,
+                    )  # fmt: skip
                 continue
             if run_status(s, run_id) != "queued":  # cancelled or deleted while waiting
                 self._forget(run_id, task)

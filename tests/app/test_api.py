@@ -443,9 +443,12 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
             lock.execute("BEGIN IMMEDIATE")  # the write lock, as another writer would hold it
             log_path = tmp_path / f"server-{srv.port}.log"
             try:
-                # hold the lock until a's next day write and then b's claim failed on it
+                # hold the lock until a's next day write and then b's claim failed on it, and
+                # the watchdog's first try to settle a failed too (it must try again later)
                 t0 = time.monotonic()
-                while not all(f"run {r}: worker error" in log_path.read_text() for r in (a, b)):
+                needles = [f"run {a}: worker error", f"run {b}: worker error"]
+                needles.append("run watchdog: database unavailable")
+                while not all(n in log_path.read_text() for n in needles):
                     if c.get(f"/runs/{a}").json()["status"] != "running":  # reads work (WAL)
                         break
                     assert time.monotonic() - t0 < 120, "no worker hit the lock"
