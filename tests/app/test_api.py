@@ -45,9 +45,12 @@ def first_run(server):
     return run
 
 
-def _events(client, run_id: int, **params) -> list[tuple[str, dict]]:
+def _events(
+    client, run_id: int, headers_last_event_id: int | None = None, **params
+) -> list[tuple[str, dict]]:
     out = []
-    with client.stream("GET", f"/runs/{run_id}/events", params=params) as r:
+    headers = {} if headers_last_event_id is None else {"Last-Event-ID": str(headers_last_event_id)}
+    with client.stream("GET", f"/runs/{run_id}/events", params=params, headers=headers) as r:
         assert r.headers["content-type"].startswith("text/event-stream")
         kind = None
         for line in r.iter_lines():
@@ -117,6 +120,25 @@ def test_event_stream_follows_a_run_to_its_end(server) -> None:
         ) as r:
             again = [int(x[4:]) for x in r.iter_lines() if x.startswith("id: ")]
         assert again == ids[-3:]
+        # joining with `tail` first sends an id-only block (no event) at the join point
+        with c.stream("GET", f"/runs/{run_id}/events", params={"tail": 0}) as r:
+            assert r.read().decode() == f"id: {ids[-1]}\n\n"
+
+
+def test_a_stream_joined_with_tail_resumes_at_the_join_point(server) -> None:
+    """An EventSource reconnecting before it received any event sends the id of the join
+    point (not nothing, which would apply `tail` again and skip the events in between)."""
+    with server.client() as c:
+        run_id = c.post("/runs", json={**SMALL, "days": 2}).json()["id"]
+        with c.stream("GET", f"/runs/{run_id}/events", params={"tail": 0, "follow": False}) as r:
+            first = r.read().decode().split("\n\n")[0]
+        assert first.startswith("id: ") and "\n" not in first
+        joined = int(first[4:])
+        every = _events(c, run_id)  # follows the run to its end
+        later = [d["id"] for _, d in every if d["id"] > joined]
+        assert any(k == "day_finished" for k, _ in every) and later
+        resumed = _events(c, run_id, tail=0, headers_last_event_id=joined)
+        assert [d["id"] for _, d in resumed] == later
 
 
 def test_two_runs_write_at_once(server) -> None:

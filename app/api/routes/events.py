@@ -3,7 +3,8 @@
 Events are rows written by the worker in the same transaction as the day they belong to, so a
 day's arrivals, re-plans and failures arrive together when the day is committed. The stream
 polls the table; ``Last-Event-ID`` (or ``after``) resumes it, ``tail=N`` joins it with only
-the last N stored events (a dashboard opening a long run need not replay its history); it ends
+the last N stored events (a dashboard opening a long run need not replay its history), opened
+by an id-only block at the join point that a reconnect resumes from; it ends
 once the run has stopped and every event was sent (``follow=false``: send what is stored and
 end).
 """
@@ -85,9 +86,8 @@ async def events(
     begun = await run_in_threadpool(begin)
     # a reconnecting EventSource sends Last-Event-ID: it resumes there, whatever the query;
     # an id beyond any the database can hold: no event is newer
-    start = (
-        min(int(last_event_id), DB_INT_MAX) if last_event_id and last_event_id.isdigit() else begun
-    )
+    resumed = bool(last_event_id and last_event_id.isdigit())
+    start = min(int(last_event_id), DB_INT_MAX) if resumed else begun
 
     def fetch(last: int) -> tuple[list[EventRow], str]:
         with factory() as s:
@@ -105,6 +105,11 @@ async def events(
 
     async def stream() -> AsyncIterator[str]:
         last, idle = start, 0.0
+        if tail is not None and not resumed:
+            # an id-only block sets the client's last event id without dispatching an event:
+            # an EventSource that reconnects before any event arrived then resumes at the
+            # join point instead of applying `tail` again and skipping what came in between
+            yield f"id: {start}\n\n"
         while True:
             rows, status = await run_in_threadpool(fetch, last)
             for e in rows:
