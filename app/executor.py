@@ -9,6 +9,7 @@ the server (no forked sockets, locks or database connections).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -18,15 +19,17 @@ import time
 from multiprocessing.pool import AsyncResult, Pool
 
 from sqlalchemy.exc import OperationalError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.session import db_reason, make_engine, make_session_factory
 from app.runner import DatabaseUnavailable, execute_run
 from app.runs import (
+    fail_stalled,
     fail_unclaimed,
     interrupt_dead_workers,
     run_status,
     run_statuses,
+    running_days,
     settle_unrecorded,
 )
 
@@ -34,6 +37,7 @@ RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim faile
 CLAIM_ATTEMPTS = 10  # then the run fails (resumable): ~6 min of an unavailable database
 TERMINATE_TIMEOUT_S = 10.0  # how long shutdown waits for the pool to stop before killing it
 STUCK_S = 60.0  # a run handed to an idle pool and not claimed for this long: the pool is stuck
+DAY_TIMEOUT_S = 1800.0  # a day of a run still not stored after this long: its worker is hung
 
 log = logging.getLogger("hierctl.executor")
 
@@ -73,6 +77,7 @@ class RunExecutor:
         nice: int = 0,
         watch_s: float = 2.0,
         stuck_s: float = STUCK_S,
+        day_timeout_s: float = DAY_TIMEOUT_S,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers: need at least 1, got {workers}")
@@ -82,6 +87,7 @@ class RunExecutor:
         self.nice = nice
         self.watch_s = watch_s
         self.stuck_s = stuck_s
+        self.day_timeout_s = day_timeout_s  # 0: no limit
         self._stop = threading.Event()
         self._watcher: threading.Thread | None = None
         self._pool: Pool | None = None
@@ -89,6 +95,7 @@ class RunExecutor:
         self._tasks: dict[int, AsyncResult] = {}  # the latest task of each run, until settled
         self._retries: dict[int, tuple[int, float]] = {}  # run: (claims failed, next try at)
         self._dispatched_at: dict[int, float] = {}  # run: when its latest task was handed over
+        self._day_seen: dict[int, tuple[str, int, float]] = {}  # run: (claim, day, first seen)
         self._lock = threading.Lock()
         self._closed = False
 
@@ -160,6 +167,7 @@ class RunExecutor:
                         dead = interrupt_dead_workers(s, ids)
                     if dead:
                         log.error("runs %s: their worker process died; interrupted", dead)
+                    self._stop_stalled(factory)
                     with factory.begin() as s:
                         self._settle_failed_tasks(s)
                     with factory() as s:
@@ -170,6 +178,50 @@ class RunExecutor:
                     log.exception("run watchdog")
         finally:
             db.dispose()
+
+    def _stop_stalled(self, factory: sessionmaker[Session]) -> None:
+        """A run whose day in progress has not been stored ``day_timeout_s`` after the
+        watchdog first saw that day (its worker hung: a solver that never returns, a worker
+        stopped) becomes ``failed`` (``cancelled`` if a cancel was requested; resumable) and
+        its worker is killed; the pool starts a new worker in its place.
+
+        Timed here, from the day counter the worker stores, not by the worker itself: a hung
+        worker cannot be trusted to time itself out. The first day's allowance includes the
+        restore of a resumed run's history. The status is written first and the worker killed
+        only once that is stored: while the database is unavailable both wait for a later tick.
+        """
+        if not self.day_timeout_s:
+            return
+        now = time.monotonic()
+        with factory() as s:
+            running = running_days(s, self.submitted)
+        for run_id in set(self._day_seen) - set(running):
+            del self._day_seen[run_id]
+        for run_id, (claim, day, pid) in running.items():
+            seen = self._day_seen.get(run_id)
+            if seen is None or seen[:2] != (claim, day):
+                self._day_seen[run_id] = (claim, day, now)
+                continue
+            if now - seen[2] <= self.day_timeout_s:
+                continue
+            reason = (
+                f"day {day} did not finish within {self.day_timeout_s:g} s "
+                f"(HIERCTL_DAY_TIMEOUT_S); its worker (pid {pid}) was stopped"
+            )
+            with factory.begin() as s:
+                status = fail_stalled(s, run_id, claim, reason)
+            del self._day_seen[run_id]
+            if status is None:  # finished or settled meanwhile
+                continue
+            # only a process of our own pool: a pid from the database could be anyone's
+            if pid is not None and pid in {p.pid for p in mp.active_children()}:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            with self._lock:  # its task will never complete: the worker is gone
+                self._tasks.pop(run_id, None)
+                self._dispatched_at.pop(run_id, None)
+                self._retries.pop(run_id, None)
+            log.error("run %s: %s; %s", run_id, reason, status)
 
     def _failed_tasks(self) -> dict[int, tuple[AsyncResult, BaseException]]:
         """Tasks that ended in an exception (the worker returns normally otherwise); tasks that

@@ -46,6 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             settings.run_workers,
             settings.sqlite_busy_timeout_ms,
             nice=settings.run_worker_nice,
+            day_timeout_s=settings.day_timeout_s,
         )
         app.state.executor.start()
         try:

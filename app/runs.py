@@ -387,6 +387,52 @@ def settle_unrecorded(session: Session, run_id: int, claim: str, reason: str) ->
     return status
 
 
+def running_days(
+    session: Session, run_ids: Iterable[int]
+) -> dict[int, tuple[str, int, int | None]]:
+    """(claim, the day in progress, worker pid) of each of ``run_ids`` that is ``running``."""
+    ids = list(run_ids)
+    if not ids:
+        return {}
+    rows = session.execute(
+        select(
+            RunRow.id, RunRow.claim, RunRow.first_day, RunRow.days_done, RunRow.worker_pid
+        ).where(RunRow.id.in_(ids), RunRow.status == "running")
+    )
+    return {run_id: (claim, first + done, pid) for run_id, claim, first, done, pid in rows}
+
+
+def fail_stalled(session: Session, run_id: int, claim: str, reason: str) -> str | None:
+    """A run whose day has taken longer than the day timeout (``reason`` says how long) →
+    ``failed`` (resumable), or ``cancelled`` if a cancel was requested: a hung worker never
+    reaches its between-days cancel check. Guarded by the claim, as :func:`settle_unrecorded`.
+    Returns the new status, None if nothing changed."""
+    cancel = session.scalar(
+        select(RunRow.cancel_requested).where(
+            RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running"
+        )
+    )
+    if cancel is None:
+        return None
+    status = "cancelled" if cancel else "failed"
+    n = session.execute(
+        update(RunRow)
+        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
+        .values(
+            status=status,
+            claim=None,
+            cancel_requested=False,
+            finished_at=utcnow(),
+            error=None if cancel else f"{reason}; POST .../resume",
+        )
+    ).rowcount
+    if not n:
+        return None
+    data = {"status": status} if cancel else {"status": status, "error": reason}
+    session.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
+    return status
+
+
 def fail_unclaimed(session: Session, run_id: int, attempts: int, reason: str) -> bool:
     """A queued run that could not be claimed ``attempts`` times → ``failed`` (resumable)."""
     n = session.execute(

@@ -32,6 +32,12 @@ class Settings(BaseSettings):
         description="Niceness added to the run workers: > 0 gives request handling the CPU "
         "first (for a dedicated machine; on a shared one it starves the runs).",
     )
+    day_timeout_s: float = Field(
+        1800.0,
+        ge=0,
+        description="A run whose day has not been stored this long after it began is failed "
+        "(resumable) and its worker killed: a hung solver or worker [s]; 0: no limit.",
+    )
     sqlite_busy_timeout_ms: int = Field(
         30_000, ge=0, description="How long a SQLite writer waits for the lock [ms]."
     )

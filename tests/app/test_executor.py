@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import sqlite3
 import time
+from pathlib import Path
 
 from app import executor as executor_module
 from app.db.migrate import upgrade
@@ -125,6 +126,53 @@ def test_a_pool_whose_idle_worker_hangs_is_replaced_and_the_run_executes(tmp_pat
             time.sleep(0.2)
         assert status == "succeeded"
         assert not worker.is_alive()  # the hung worker was killed with its pool
+    finally:
+        ex.shutdown()
+        engine.dispose()
+
+
+def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_path) -> None:
+    """A worker stopped (SIGSTOP: hung) while it executes a run never stores its day nor
+    reaches the cancel check. After the day timeout the run is failed with the reason
+    (resumable), the worker is killed, and the next run executes on its replacement."""
+    import os
+    import signal
+
+    url = f"sqlite:///{tmp_path / 'hierctl.db'}"
+    upgrade(url)
+    engine = make_engine(url, 1000)
+    factory = make_session_factory(engine)
+    ex = RunExecutor(url, workers=1, watch_s=0.2, day_timeout_s=10.0)
+
+    def wait_for(run_id: int, done: tuple[str, ...], limit_s: float) -> RunRow:
+        t0 = time.monotonic()
+        while True:
+            with factory() as s:
+                run = s.get(RunRow, run_id)
+                if run.status in done:
+                    return run
+            assert time.monotonic() - t0 < limit_s, f"run {run_id} still {run.status}"
+            time.sleep(0.1)
+
+    try:
+        with factory.begin() as s:
+            hung, after = (
+                create_run(s, RunCreate(preset="small", days=days, seed=1), Settings()).id
+                for days in (10, 1)
+            )
+        ex.submit(hung)
+        run = wait_for(hung, ("running",), 60)
+        os.kill(run.worker_pid, signal.SIGSTOP)
+        ex.submit(after)
+        run = wait_for(hung, ("failed", "succeeded"), 60)
+        assert run.status == "failed", run.error
+        assert "did not finish within 10 s" in run.error and "resume" in run.error
+        assert run.days_done < 10 and run.claim is None
+        time.sleep(0.5)
+        stat = Path(f"/proc/{run.worker_pid}/stat")
+        # killed: gone, or a zombie until the pool reaps it
+        assert not stat.exists() or stat.read_text().split()[2] in ("Z", "X")
+        assert wait_for(after, ("succeeded", "failed"), 90).status == "succeeded"
     finally:
         ex.shutdown()
         engine.dispose()
