@@ -34,7 +34,7 @@ from app.runs import (
 )
 
 RETRY_MAX_S = 60.0  # longest wait between two claims of a run whose claim failed
-CLAIM_ATTEMPTS = 10  # then the run fails (resumable): ~6 min of an unavailable database
+CLAIM_ATTEMPTS = 10  # then the run fails (resumable): 5–10 min of an unavailable database
 TERMINATE_TIMEOUT_S = 10.0  # how long shutdown waits for the pool to stop before killing it
 STUCK_S = 60.0  # a run handed to an idle pool and not claimed for this long: the pool is stuck
 DAY_TIMEOUT_S = 1800.0  # a day of a run still not stored after this long: its worker is hung

@@ -68,7 +68,8 @@ def main(seeds: int = 50, values: tuple[float, ...] = DEFAULT_PE) -> None:
             f"| {p:g} | {fast:.1f} | {last:.1f} | {fail14}/{seeds} ({100 * fail14 / seeds:.0f} %)"
             f" | {fail20}/{seeds} | {med} | {strands:.2f} |"
         )
-    lines += ["", f"Reproduce: `.venv/bin/python -m bench.sweep_pe {seeds}`."]
+    pe_list = ",".join(f"{row[0]:g}" for row in rows)
+    lines += ["", f"Reproduce: `.venv/bin/python -m bench.sweep_pe {seeds} {pe_list}`."]
     write_section("pe_sweep", "\n".join(lines))
 
 
