@@ -96,6 +96,7 @@ class RunExecutor:
         self._retries: dict[int, tuple[int, float]] = {}  # run: (claims failed, next try at)
         self._dispatched_at: dict[int, float] = {}  # run: when its latest task was handed over
         self._day_seen: dict[int, tuple[str, int, float]] = {}  # run: (claim, day, first seen)
+        self._stalled: dict[int, tuple[str, str]] = {}  # killed, status not yet written
         self._lock = threading.Lock()
         self._closed = False
 
@@ -162,12 +163,12 @@ class RunExecutor:
         try:
             while not self._stop.wait(self.watch_s):
                 try:
+                    self._stop_stalled(factory)  # first: it kills workers, see there
                     with factory.begin() as s:
                         ids = sorted(self.submitted)
                         dead = interrupt_dead_workers(s, ids)
                     if dead:
                         log.error("runs %s: their worker process died; interrupted", dead)
-                    self._stop_stalled(factory)
                     with factory.begin() as s:
                         self._settle_failed_tasks(s)
                     with factory() as s:
@@ -187,9 +188,13 @@ class RunExecutor:
 
         Timed here, from the day counter the worker stores, not by the worker itself: a hung
         worker cannot be trusted to time itself out. The first day's allowance includes the
-        restore of a resumed run's history. The status is written first and the worker killed
-        only once that is stored: while the database is unavailable both wait for a later tick.
+        restore of a resumed run's history. The worker is killed first and the status written
+        after: a worker hung inside a write transaction holds SQLite's lock until it dies. A
+        status that cannot be written yet is written on a later tick, before dead workers are
+        looked for (which would record the run as merely interrupted).
         """
+        for run_id, (claim, reason) in list(self._stalled.items()):
+            self._record_stalled(factory, run_id, claim, reason)
         if not self.day_timeout_s:
             return
         now = time.monotonic()
@@ -204,15 +209,15 @@ class RunExecutor:
                 continue
             if now - seen[2] <= self.day_timeout_s:
                 continue
+            with factory() as s:  # the day may have been stored a moment ago: then it is not hung
+                if running_days(s, [run_id]).get(run_id, (None, None, None))[:2] != (claim, day):
+                    continue
+            del self._day_seen[run_id]
             reason = (
                 f"day {day} did not finish within {self.day_timeout_s:g} s "
                 f"(HIERCTL_DAY_TIMEOUT_S); its worker (pid {pid}) was stopped"
             )
-            with factory.begin() as s:
-                status = fail_stalled(s, run_id, claim, reason)
-            del self._day_seen[run_id]
-            if status is None:  # finished or settled meanwhile
-                continue
+            log.error("run %s: %s", run_id, reason)
             # only a process of our own pool: a pid from the database could be anyone's
             if pid is not None and pid in {p.pid for p in mp.active_children()}:
                 with contextlib.suppress(ProcessLookupError):
@@ -221,7 +226,19 @@ class RunExecutor:
                 self._tasks.pop(run_id, None)
                 self._dispatched_at.pop(run_id, None)
                 self._retries.pop(run_id, None)
-            log.error("run %s: %s; %s", run_id, reason, status)
+            self._stalled[run_id] = (claim, reason)
+            self._record_stalled(factory, run_id, claim, reason)
+
+    def _record_stalled(
+        self, factory: sessionmaker[Session], run_id: int, claim: str, reason: str
+    ) -> None:
+        """Write the status of a run whose hung worker was killed (raises while the database
+        is unavailable; the run stays pending for the next tick)."""
+        with factory.begin() as s:
+            status = fail_stalled(s, run_id, claim, reason)
+        del self._stalled[run_id]
+        if status:
+            log.error("run %s: %s after its stalled day", run_id, status)
 
     def _failed_tasks(self) -> dict[int, tuple[AsyncResult, BaseException]]:
         """Tasks that ended in an exception (the worker returns normally otherwise); tasks that

@@ -133,16 +133,19 @@ def test_a_pool_whose_idle_worker_hangs_is_replaced_and_the_run_executes(tmp_pat
 
 def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_path) -> None:
     """A worker stopped (SIGSTOP: hung) while it executes a run never stores its day nor
-    reaches the cancel check. After the day timeout the run is failed with the reason
-    (resumable), the worker is killed, and the next run executes on its replacement."""
+    reaches the cancel check. After the day timeout its worker is killed even while the
+    database is locked (a worker hung inside its day's transaction holds the lock itself);
+    the run is failed with the reason (resumable) once the database is free, and the next
+    run executes on the worker that replaces it."""
     import os
     import signal
 
-    url = f"sqlite:///{tmp_path / 'hierctl.db'}"
+    db_path = tmp_path / "hierctl.db"
+    url = f"sqlite:///{db_path}"
     upgrade(url)
     engine = make_engine(url, 1000)
     factory = make_session_factory(engine)
-    ex = RunExecutor(url, workers=1, watch_s=0.2, day_timeout_s=10.0)
+    ex = RunExecutor(url, workers=1, busy_timeout_ms=200, watch_s=0.2, day_timeout_s=10.0)
 
     def wait_for(run_id: int, done: tuple[str, ...], limit_s: float) -> RunRow:
         t0 = time.monotonic()
@@ -154,6 +157,11 @@ def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_p
             assert time.monotonic() - t0 < limit_s, f"run {run_id} still {run.status}"
             time.sleep(0.1)
 
+    def gone(pid: int) -> bool:  # killed: no process, or a zombie until the pool reaps it
+        stat = Path(f"/proc/{pid}/stat")
+        return not stat.exists() or stat.read_text().split()[2] in ("Z", "X")
+
+    lock = sqlite3.connect(db_path, isolation_level=None, timeout=60)
     try:
         with factory.begin() as s:
             hung, after = (
@@ -161,18 +169,25 @@ def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_p
                 for days in (10, 1)
             )
         ex.submit(hung)
-        run = wait_for(hung, ("running",), 60)
-        os.kill(run.worker_pid, signal.SIGSTOP)
+        pid = wait_for(hung, ("running",), 60).worker_pid
+        os.kill(pid, signal.SIGSTOP)
         ex.submit(after)
-        run = wait_for(hung, ("failed", "succeeded"), 60)
+        # the lock: at once, or once the watchdog has killed a worker stopped holding it
+        lock.execute("BEGIN IMMEDIATE")
+        t0 = time.monotonic()
+        while not gone(pid):
+            assert time.monotonic() - t0 < 60, "the hung worker was not killed"
+            time.sleep(0.1)
+        time.sleep(1.0)  # a few ticks: the status cannot be written while the lock is held
+        with factory() as s:
+            assert s.get(RunRow, hung).status == "running"
+        lock.rollback()
+        run = wait_for(hung, ("failed", "succeeded", "interrupted"), 30)
         assert run.status == "failed", run.error
         assert "did not finish within 10 s" in run.error and "resume" in run.error
         assert run.days_done < 10 and run.claim is None
-        time.sleep(0.5)
-        stat = Path(f"/proc/{run.worker_pid}/stat")
-        # killed: gone, or a zombie until the pool reaps it
-        assert not stat.exists() or stat.read_text().split()[2] in ("Z", "X")
         assert wait_for(after, ("succeeded", "failed"), 90).status == "succeeded"
     finally:
+        lock.close()
         ex.shutdown()
         engine.dispose()
