@@ -60,8 +60,9 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
         ctx.close()
 
 
-def open_page(browser, server: Server):
-    """A new tab on the dashboard, ready (presets and runs loaded); page errors collected."""
+def open_page(browser, server: Server, path: str = "/"):
+    """A new tab on the dashboard (at ``path``, e.g. ``/#run-3``), ready (presets and runs
+    loaded); page errors collected."""
     pg = browser.new_page()
     pg.errors = []
     pg.on("pageerror", lambda e: pg.errors.append(str(e)))
@@ -75,7 +76,7 @@ def open_page(browser, server: Server):
             and pg.errors.append(m.text)
         ),
     )
-    pg.goto(server.url + "/")
+    pg.goto(server.url + path)
     try:
         pg.wait_for_selector("body[data-ready='1']", timeout=60_000)
     except sync_api.TimeoutError:
@@ -272,6 +273,52 @@ def test_map_shows_nodes_and_planned_and_executed_routes(launched, server) -> No
     pg.screenshot(path=str(launched["shots"] / "run-day1.png"), full_page=True)
 
 
+def test_the_depots_label_clears_its_marker(launched, server) -> None:
+    # the depot's id: clear of its marker (stroke included), inside the plot, and painted over
+    # every marker of the map (a later trace's marker, e.g. an unserved ✕, cannot cover it)
+    pg, rid = launched["page"], launched["id"]
+    with api(server) as c:
+        depot = next(n for n in c.get(f"/runs/{rid}/world").json()["nodes"] if n["kind"] == "depot")
+    pg.wait_for_selector(f"#chart-map[data-rendered^='run-{rid}-day-']", timeout=TIMEOUT_MS)
+    got = pg.evaluate(
+        """id => {
+        const el = document.getElementById('chart-map');
+        const k = el.data.findIndex((t) => t.name === 'depot');
+        const trace = el.querySelectorAll('.scatterlayer .trace')[k];
+        const box = (e, pad = 0) => { const r = e.getBoundingClientRect();
+            return [r.left - pad, r.top - pad, r.right + pad, r.bottom + pad]; };
+        const labels = [...trace.querySelectorAll('.textpoint text'),
+            ...el.querySelectorAll('.annotation-text')].filter((e) => e.textContent === id);
+        const s = el._fullLayout._size;
+        const o = el.getBoundingClientRect();
+        const marks = [...el.querySelectorAll('.scatterlayer .point')];
+        return {
+            labels: labels.map((e) => box(e)),
+            marker: box(trace.querySelector('.point'), el.data[k].marker.line.width / 2),
+            plot: [o.left + s.l, o.top + s.t, o.left + s.l + s.w, o.top + s.t + s.h],
+            under: labels.length ? marks.filter((m) => labels[0].compareDocumentPosition(m)
+                & Node.DOCUMENT_POSITION_FOLLOWING).length : null,
+        }; }""",
+        str(depot["id"]),
+    )
+    assert len(got["labels"]) == 1, got
+    (ll, lt, lr, lb), (ml, mt, mr, mb) = got["labels"][0], got["marker"]
+    assert lr <= ml or mr <= ll or lb <= mt or mb <= lt, got  # the boxes do not overlap
+    pl, pt, pr, pb = got["plot"]
+    assert pl <= ll and lr <= pr and pt <= lt and lb <= pb, got  # not clipped by the axes
+    assert got["under"] == 0, got  # no marker painted after (over) the label
+    pad = 30
+    pg.screenshot(
+        path=str(launched["shots"] / "map-depot.png"),
+        clip={
+            "x": ml - pad,
+            "y": lt - pad,
+            "width": mr - ml + 2 * pad,
+            "height": mb - lt + 2 * pad,
+        },
+    )
+
+
 def test_soc_trace_planned_against_executed(launched, server) -> None:
     pg, rid = launched["page"], launched["id"]
     day = int(pg.input_value("#day-slider"))
@@ -331,6 +378,65 @@ def test_edge_bounds_and_time_vs_soc_along_the_edge(launched, server) -> None:
         assert abs(c["x"][0]) < 1e-6 and abs(c["x"][-1] - o["time"]) < 1e-6
         assert abs((c["y"][0] - c["y"][-1]) - o["energy"]) < 1e-6
     assert drawn(pg, "chart-edge-soc", ".scatterlayer .js-line") >= len(curves)
+
+
+def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
+    page, server, browser
+) -> None:
+    # on SMALL's world edge (0, 5) is first driven on day 3: days 1-2 show a stand-in edge
+    config = {**SMALL["config"], "focus_edge": [0, 5]}
+    with api(server) as c:
+        rid = c.post("/runs", json={**SMALL, "config": config}).json()["id"]
+        wait_for(c, rid, finished, timeout=120)
+        edges = {
+            f"{e['i']}-{e['j']}": e["observations"] for e in c.get(f"/runs/{rid}/edges").json()
+        }
+    assert not edges.get("0-5") and len(edges) >= 2, f"(0, 5) driven by day 2 now: {edges}"
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    page.evaluate(f"() => window.hierctl.openRun({rid})")
+    page.wait_for_selector(
+        f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-2']",
+        timeout=TIMEOUT_MS,
+    )
+    stand_in = page.input_value("#edge-select")
+    assert stand_in in edges and stand_in != "0-5"
+    # a second tab where the user picks an edge themselves: that choice stays
+    picked = open_page(browser, server, f"/#run-{rid}")
+    try:
+        picked.wait_for_selector(
+            f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-2']",
+            timeout=TIMEOUT_MS,
+        )
+        mine = next(e for e in edges if e != stand_in)
+        picked.select_option("#edge-select", mine)
+        picked.wait_for_selector(
+            f"#chart-edge-soc[data-rendered='run-{rid}-edge-{mine}-days-2']", timeout=TIMEOUT_MS
+        )
+        with api(server) as c:
+            assert c.post(f"/runs/{rid}/extend", json={"days": 2}).status_code == 202
+            wait_for(c, rid, finished, timeout=120)
+            assert c.get(f"/runs/{rid}/edges/0/5").json()["observations"]  # driven on day 3/4
+        # followed live (no reload): the focus edge once it has data, the user's pick kept
+        page.wait_for_selector(
+            f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-4']",
+            timeout=TIMEOUT_MS,
+        )
+        assert (
+            page.get_attribute("#chart-edge-soc", "data-rendered") == f"run-{rid}-edge-0-5-days-4"
+        )
+        assert page.input_value("#edge-select") == "0-5"
+        f5 = chart(page, "chart-edge-soc", f"run-{rid}-edge-0-5-days-4")
+        assert f5 and all(" 0→5" in n or " 5→0" in n for n in f5)
+        picked.wait_for_selector(
+            f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-4']",
+            timeout=TIMEOUT_MS,
+        )
+        want = f"run-{rid}-edge-{mine}-days-4"
+        assert picked.get_attribute("#chart-edge-soc", "data-rendered") == want
+        assert picked.input_value("#edge-select") == mine
+    finally:
+        picked.close()
+    assert not picked.errors, picked.errors
 
 
 def test_a_bad_form_value_shows_the_apis_message(page, server, tmp_path) -> None:
@@ -570,6 +676,61 @@ def test_compare_with_nothing_ticked_shows_no_empty_charts(page, server) -> None
     page.evaluate("() => window.hierctl.renderCompare()")
     assert page.inner_text("#compare-hint").startswith("Tick two or more runs")
     assert not page.is_visible("#compare-charts")
+
+
+def test_the_compare_selection_survives_a_reload_and_a_shared_link(page, server, browser) -> None:
+    with api(server) as c:
+        a, b, gone = (c.post("/runs", json={**SMALL, "days": 1}).json()["id"] for _ in range(3))
+        for rid in (a, b, gone):
+            wait_for(c, rid, finished, timeout=120)
+        assert c.delete(f"/runs/{gone}").status_code == 204
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    page.click(f"tr[data-run-id='{a}'] td:nth-child(2)")
+    page.wait_for_selector(f"#chart-served[data-rendered='run-{a}-days-1']", timeout=TIMEOUT_MS)
+    for rid in (b, a):
+        page.check(f"tr[data-run-id='{rid}'] input.cmp")
+    page.click("#tab-compare")
+    key = f"compare-{a},{b}"
+    page.wait_for_selector(f"#cmp-served[data-rendered='{key}']", timeout=TIMEOUT_MS)
+    # the open run, the ticked runs and the view are in the address; "#run-ID" leads it
+    assert page.evaluate("location.hash") == f"#run-{a}&compare={a},{b}&view=compare"
+
+    def restored(pg) -> None:
+        pg.wait_for_selector(f"#cmp-served[data-rendered='{key}']", timeout=TIMEOUT_MS)
+        assert pg.is_visible("#view-compare") and not pg.is_visible("#view-run")
+        for rid in (a, b):
+            assert pg.is_checked(f"tr[data-run-id='{rid}'] input.cmp")
+        assert pg.evaluate("[...window.hierctl.state.compare].sort((x, y) => x - y)") == [a, b]
+        assert pg.evaluate("window.hierctl.state.runId") == a
+
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']", timeout=30_000)
+    restored(page)
+    # a shared link naming a deleted run: it is dropped from the selection and the address
+    other = open_page(browser, server, f"/#run-{a}&compare={a},{gone},{b}&view=compare")
+    try:
+        restored(other)
+        assert other.evaluate("location.hash") == f"#run-{a}&compare={a},{b}&view=compare"
+        other.click("#tab-run")
+        assert other.evaluate("location.hash") == f"#run-{a}&compare={a},{b}"
+        # an old link followed in the page opens its run and keeps the ticks
+        other.evaluate(f"() => {{ location.hash = '#run-{b}'; }}")
+        other.wait_for_selector(f"#run-title:has-text('Run #{b}')", timeout=30_000)
+        assert other.evaluate("location.hash") == f"#run-{b}&compare={a},{b}"
+    finally:
+        other.close()
+    assert not other.errors, other.errors
+    # ... and opened afresh, the run with nothing ticked, as before
+    fresh = open_page(browser, server, f"/#run-{b}")
+    try:
+        fresh.wait_for_selector(f"#run-title:has-text('Run #{b}')", timeout=30_000)
+        assert fresh.is_visible("#view-run") and not fresh.is_checked(
+            f"tr[data-run-id='{a}'] input.cmp"
+        )
+        assert fresh.evaluate("location.hash") == f"#run-{b}"
+    finally:
+        fresh.close()
+    assert not fresh.errors, fresh.errors
 
 
 def test_the_comparison_with_days_empty_asks_first(page, server) -> None:

@@ -20,6 +20,7 @@ const state = {
   day: null,
   vehicle: 0,
   edge: null, // "i-j"
+  edgePicked: false, // the user chose the edge: the focus edge no longer takes over
   compare: new Set(),
   compareActive: false, // a compared run was queued or running at the last poll
   events: null,
@@ -129,6 +130,68 @@ function socAxis(title, values) {
   return axis(title, { range: [lo - pad, hi + pad] });
 }
 
+// ---------- address ----------
+
+// The location hash holds what a reload or a shared link must show again: "#run-3" opens
+// run 3 (the links of old pages are just that), "&compare=1,4" ticks runs 1 and 4,
+// "&view=compare" opens Compare on them, e.g. "#run-3&compare=1,4&view=compare".
+function parseHash(hash = location.hash) {
+  const out = { run: null, compare: null, view: null };
+  for (const part of hash.replace(/^#/, "").split("&")) {
+    const run = /^run-(\d+)$/.exec(part);
+    const cmp = /^compare=([\d,]*)$/.exec(part);
+    if (run) out.run = Number(run[1]);
+    else if (cmp) out.compare = cmp[1].split(",").filter(Boolean).map(Number);
+    else if (part === "view=compare") out.view = "compare";
+  }
+  return out;
+}
+
+// replaceState: ticking runs or switching views is no step back for the browser's history
+function writeHash() {
+  const parts = [];
+  if (state.runId != null) parts.push(`run-${state.runId}`);
+  const ticked = [...state.compare].sort((a, b) => a - b);
+  if (ticked.length) parts.push(`compare=${ticked.join(",")}`);
+  if (!$("view-compare").hidden) parts.push("view=compare");
+  const hash = parts.length ? `#${parts.join("&")}` : "";
+  if (location.hash === hash) return;
+  history.replaceState(null, "", hash || location.pathname + location.search);
+}
+
+// a run by id: the listed one, else asked for (older than the newest 200); null if deleted
+async function findRun(id) {
+  const listed = state.runs.find((r) => r.id === id);
+  if (listed) return listed;
+  try {
+    return await api(`/runs/${id}`);
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 404) return null;
+    throw e;
+  }
+}
+
+// the ticked runs that still exist, by id: a deleted one (in a shared link, or deleted
+// elsewhere meanwhile) leaves the selection and the address without a word
+async function comparedRuns() {
+  const ids = [...state.compare];
+  const found = await Promise.all(ids.map(findRun));
+  const runs = new Map();
+  ids.forEach((id, k) => {
+    if (found[k]) runs.set(id, found[k]);
+    else state.compare.delete(id);
+  });
+  if (runs.size !== ids.length) { syncTicks(); writeHash(); }
+  return runs;
+}
+
+// the list's checkboxes after the selection changed other than by a click on them
+function syncTicks() {
+  document.querySelectorAll("tr.run-row").forEach((tr) => {
+    tr.querySelector("input.cmp").checked = state.compare.has(Number(tr.dataset.runId));
+  });
+}
+
 // ---------- runs list ----------
 
 async function refreshRuns() {
@@ -189,6 +252,7 @@ function runRow(r) {
   tr.querySelector("input.cmp").addEventListener("change", (ev) => {
     if (ev.target.checked) state.compare.add(r.id);
     else state.compare.delete(r.id);
+    writeHash();
     if (!$("view-compare").hidden) renderCompare().catch(report);
   });
   const cancel = tr.querySelector("button.cancel");
@@ -353,6 +417,7 @@ async function openRun(id) {
     state.world = null;
     state.day = null;
     state.edge = null;
+    state.edgePicked = false;
     state.vehicle = 0;
     state.vehiclePicked = false;
     state.traceCache.clear();
@@ -360,7 +425,7 @@ async function openRun(id) {
     closeEvents();
     $("run-live").textContent = "";
   }
-  if (location.hash !== `#run-${id}`) history.replaceState(null, "", `#run-${id}`);
+  writeHash();
   document.querySelectorAll("tr.run-row").forEach((tr) =>
     tr.classList.toggle("selected", Number(tr.dataset.runId) === id));
   await refreshRun();
@@ -516,15 +581,23 @@ function renderRunHead(first) {
   $("vehicle-select").value = String(state.vehicle);
   const sel = $("edge-select");
   const edges = [...state.edges].sort((a, b) => b.observations - a.observations);
-  const focus = run.config.focus_edge;
-  if (state.edge == null && edges.length) {
-    const f = focus && edges.find((e) => (e.i === Math.min(...focus) && e.j === Math.max(...focus)));
-    const e = f && f.observations > 0 ? f : edges[0];
-    state.edge = `${e.i}-${e.j}`;
-  }
+  state.edge = chooseEdge(edges, run.config.focus_edge);
   sel.replaceChildren(...edges.map((e) => new Option(
     `${e.i}–${e.j} (${e.observations} obs.)`, `${e.i}-${e.j}`)));
   if (state.edge) sel.value = state.edge;
+}
+
+// The edge of the bounds and Fig. 5 panels, on every refresh: the user's pick stays; else the
+// run's focus edge as soon as it has been driven (that may be on a later day than the ones
+// first shown: followed live, or after an extend), else the stand-in chosen before (so the
+// panels do not jump as the counts change), else the most observed edge.
+function chooseEdge(edges, focus) {
+  if (state.edgePicked && state.edge) return state.edge;
+  const key = (e) => `${e.i}-${e.j}`;
+  const f = focus && edges.find((e) => e.i === Math.min(...focus) && e.j === Math.max(...focus));
+  if (f && f.observations > 0) return key(f);
+  if (state.edge && edges.some((e) => key(e) === state.edge)) return state.edge;
+  return edges.length ? key(edges[0]) : null;
 }
 
 function updateLinks() {
@@ -651,15 +724,16 @@ function renderMap(day, plans, traces) {
         customdata: tr.executed.soc, hovertemplate: `vehicle ${vp.vehicle}<br>(%{x:.1f}, %{y:.1f}) m<br>SOC %{customdata:.1f} %<extra></extra>` });
     }
   }
-  const kindTrace = (kind, name, symbol, color, size) => {
+  const kindTrace = (kind, name, symbol, color, size, labelled = true) => {
     const ns = nodes.filter((n) => n.kind === kind);
-    return { type: "scatter", mode: "markers+text", name, x: ns.map((n) => n.x), y: ns.map((n) => n.y),
+    return { type: "scatter", mode: labelled ? "markers+text" : "markers", name,
+      x: ns.map((n) => n.x), y: ns.map((n) => n.y),
       text: ns.map((n) => String(n.id)), textposition: "top center", textfont: { size: 11, color: "#374151" },
       marker: { symbol, size, color, line: { width: 1.5, color: "#111827" } },
       customdata: ns.map((n) => n.id),
       hovertemplate: `${kind} %{customdata}<br>(%{x:.1f}, %{y:.1f}) m<extra></extra>` };
   };
-  out.push(kindTrace("depot", "depot", "square", "#111827", 15));
+  out.push(kindTrace("depot", "depot", "square", "#111827", 15, false)); // labelled below
   out.push(kindTrace("customer", "customer", "circle", "#93c5fd", 11));
   out.push(kindTrace("charger", "charger", "triangle-up", "#4ade80", 15));
   for (const [name, ids, symbol] of missed) {
@@ -675,8 +749,19 @@ function renderMap(day, plans, traces) {
     legend: { orientation: "h", x: 0, y: 1.01, yanchor: "bottom", font: { size: 11 } },
     margin: { l: 60, r: 16, t: 80, b: 48 },
     annotations: [{ text: `day ${day}`, xref: "paper", yref: "paper", x: 1, y: 1, xanchor: "right",
-      yanchor: "top", showarrow: false, font: { size: 13, color: "#6b7488" } }],
+      yanchor: "top", showarrow: false, font: { size: 13, color: "#6b7488" } },
+    ...nodes.filter((n) => n.kind === "depot").map(depotLabel)],
   }), `run-${state.runId}-day-${day}`);
+}
+
+// The depot's id as an annotation, not as its trace's text: a trace's text is painted under
+// every later trace (customers, chargers, the larger unserved ✕), where the routes all meet;
+// annotations are painted over all traces. Shifted clear of the 15 px square and its outline,
+// on a white backing so that the routes leaving the depot do not cross the digits.
+function depotLabel(n) {
+  return { text: String(n.id), x: n.x, y: n.y, xref: "x", yref: "y", showarrow: false,
+    xanchor: "center", yanchor: "bottom", yshift: 10, borderpad: 1,
+    bgcolor: "rgba(255,255,255,0.9)", font: { size: 11, color: "#374151" } };
 }
 
 function renderSoc(day, v, plans, tr) {
@@ -833,14 +918,15 @@ async function renderEdgeSoc(edge, key) {
 // ---------- compare ----------
 
 async function renderCompare() {
-  const ids = [...state.compare].sort((a, b) => a - b);
+  const found = await comparedRuns();
+  const ids = [...found.keys()].sort((a, b) => a - b);
   const key = `compare-${ids.join(",")}`;
   $("compare-hint").textContent = ids.length < 2
     ? "Tick two or more runs in the list."
     : `Runs ${ids.map((i) => "#" + i).join(", ")} overlaid by day.`;
   $("compare-charts").hidden = ids.length === 0; // no empty axes before a run is ticked
   const runs = await Promise.all(ids.map(async (id) => ({
-    run: state.runs.find((r) => r.id === id) || (await api(`/runs/${id}`)),
+    run: found.get(id),
     days: await api(`/runs/${id}/days`),
   })));
   // the focus edge of the first run, learned by the runs on its world (on another world the
@@ -970,6 +1056,7 @@ function showView(name) {
   document.querySelectorAll(".tab").forEach((b) => b.classList.toggle("active", b.dataset.view === name));
   $("view-run").hidden = name !== "run";
   $("view-compare").hidden = name !== "compare";
+  writeHash();
   if (name === "compare") renderCompare().catch(report);
   else window.dispatchEvent(new Event("resize"));
 }
@@ -1019,7 +1106,7 @@ async function main() {
     $("run-info").hidden = true;
     $("run-empty").hidden = false;
     $("run-charts").hidden = true;
-    history.replaceState(null, "", location.pathname);
+    writeHash();
     try {
       const runs = await refreshRuns();
       if (runs.length) await openRun(runs[0].id);
@@ -1040,21 +1127,35 @@ async function main() {
   });
   $("edge-select").addEventListener("change", (ev) => {
     state.edge = ev.target.value;
+    state.edgePicked = true;
     renderEdgeCharts().catch(report);
   });
   await loadPresets();
+  const linked = parseHash();
+  if (linked.compare) state.compare = new Set(linked.compare); // ticked as the list is drawn
   const runs = await refreshRuns();
   schedulePoll();
+  await comparedRuns(); // drops the deleted ones
   // the linked run, even if older than the listed newest ones (openRun fetches it by id)
-  const fromHash = Number(location.hash.replace("#run-", ""));
-  const pick = fromHash > 0 ? fromHash : runs[0] && runs[0].id;
+  const pick = linked.run || (runs[0] && runs[0].id);
   if (pick) await openRun(pick);
+  if (linked.view === "compare") showView("compare");
+  else writeHash();
   document.body.dataset.ready = "1";
 }
 
+// a link followed within the page (or the address edited): only the parts it names change,
+// so an old "#run-ID" link opens its run and keeps the ticked runs
 window.addEventListener("hashchange", () => {
-  const id = Number(location.hash.replace("#run-", ""));
-  if (id) openRun(id).catch(report);
+  const linked = parseHash();
+  if (linked.compare) {
+    state.compare = new Set(linked.compare);
+    syncTicks();
+  }
+  if (linked.run) openRun(linked.run).catch(report); // shows the run view
+  // Compare open and no run named: it stays open, redrawn on the new selection
+  if (linked.view === "compare" || (!linked.run && !$("view-compare").hidden)) showView("compare");
+  else writeHash();
 });
 
 window.hierctl = { state, openRun, refreshRuns, renderCompare, showView };
