@@ -25,22 +25,24 @@ from controllers.safe_set import SafeSet, StoredTrajectory
 from controllers.settings import Level0Settings
 from controllers.signals import BatchPlan, EdgeTrajectory, FallbackCounters, Plan0, PlanStatus0
 
-_SOLVERS: dict[str, tuple[LMPC, BatchOCP]] = {}
+_BATCH: dict[str, BatchOCP] = {}
 _NN_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0])  # z [m], y [m], θ [rad], v [m/s]
 
 
-def shared_solvers(settings: Level0Settings) -> tuple[LMPC, BatchOCP]:
-    """Solvers are built once per settings and shared by all vehicles.
+def shared_batch(settings: Level0Settings) -> BatchOCP:
+    """The batch OCP is built once per settings and shared by all vehicles: it keeps no state
+    between solves (IPOPT starts each from the given initial guess).
 
-    They keep only the QP's warm-start memory, reset at each departure (:meth:`LMPC.reset`);
-    the engine interleaves the vehicles step by step, so a traversal may start its QPs from
-    another vehicle's, which moves its inputs at round-off level (1.5e-9 measured), the same
-    way on every run of a seed.
+    The LMPC is not shared: qpOASES hot-starts every QP from the previous call's active set,
+    and the engine interleaves the vehicles step by step, so a shared solver started each
+    vehicle's QP from the other vehicle's. That cost extra working-set iterations and QP
+    failures (seed 6 of the ``small`` preset: 7 fallbacks instead of 2 over 8 days) and made
+    a vehicle's trajectory depend on what the rest of the fleet was doing.
     """
     key = settings.model_dump_json()
-    if key not in _SOLVERS:
-        _SOLVERS[key] = (LMPC(settings), BatchOCP(settings))
-    return _SOLVERS[key]
+    if key not in _BATCH:
+        _BATCH[key] = BatchOCP(settings)
+    return _BATCH[key]
 
 
 def _nearest(traj: StoredTrajectory, x: np.ndarray) -> int:
@@ -60,7 +62,8 @@ class DecisionMaker0:
 
     def __init__(self, settings: Level0Settings | None = None) -> None:
         self.settings = settings or Level0Settings()
-        self.lmpc, self.batch = shared_solvers(self.settings)
+        self.lmpc = LMPC(self.settings)  # its own: the QP's hot-start memory is per vehicle
+        self.batch = shared_batch(self.settings)
         self.safe_sets: dict[Hashable, SafeSet] = {}
         self.fail_steps: set[int] = set()
         self._active = False

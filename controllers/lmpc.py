@@ -164,13 +164,12 @@ class LMPC:
     def reset(self) -> None:
         """Forget the QP solver's warm-start memory (called at every departure).
 
-        qpOASES hot-starts each QP from the previous call's active set and factorisation. With
-        solvers shared across vehicles and runs, that memory would make a traversal's numbers
-        depend on whatever was solved before it (another vehicle, an earlier run in the same
-        process, or nothing after a resume). A fresh QP Function per traversal (~1 ms) makes
-        a run a function of its seed alone: same seed, same numbers. (Within a run another
-        vehicle's departure in the middle of a traversal also resets it, which moves that
-        traversal's inputs at round-off level, 1.5e-9 measured, identically on every run.)
+        qpOASES hot-starts each QP from the previous call's active set and factorisation.
+        Each vehicle has its own LMPC (controllers/dm0.py), but that memory would still make a
+        traversal's numbers depend on what the vehicle solved before it (its previous edge,
+        or nothing after a resume rebuilt the engine). A fresh QP Function per traversal
+        (~1 ms) makes a traversal a function of its own inputs: same seed, same numbers,
+        resumed or not.
         """
         if self.settings.backend == "rti":
             self._build_step()
