@@ -63,12 +63,14 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         "within 6 ± 1.5; **rise** (0.95) mean planned customers of the last 5 days above day 1; "
         "**safe** (0.95) no vehicle out of charge in 20 days; **fast** (0.5) Σ planned over "
         "days 2–7 above 0.95's; **fail** (0.5) a vehicle out of charge within 14 days; "
-        "**ondiv** (0.5) fewer out-of-charge vehicle-days with on_divergence than never. "
+        "**ondiv** (0.5) fewer failed vehicle-days (out of charge, late or not back) with "
+        "on_divergence than never. "
         "Vehicles charge up to the plan's departure SOC (`charging = plan_soc`); the column "
         "*plan_time* is P_E 0.5 `never` with charging for the planned time instead.",
         "",
         "| seed | d1 (per vehicle) | planned/day P_E 0.95 | planned/day P_E 0.5 | first strand "
-        "0.5 | strands 0.5 never / on_div / plan_time | d1 | rise | safe | fast | fail | ondiv |",
+        "0.5 | strands (failed) 0.5 never / on_div / plan_time | d1 | rise | safe | fast | fail | "
+        "ondiv |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in rows:
@@ -76,7 +78,8 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
         lines.append(
             f"| {e['seed']} | {'/'.join(map(str, a.day1))} | {' '.join(map(str, a.planned))}"
             f" | {' '.join(map(str, b.planned))} | {e['first_fail'] or '-'} | "
-            f"{sum(b.strands)} / {sum(c.strands)} / {sum(d.strands)} | "
+            + " / ".join(f"{sum(o.strands)} ({sum(o.failures)})" for o in (b, c, d))
+            + " | "
             + " | ".join(ok(e[k]) for k in CHECKS)
             + " |"
         )
@@ -88,13 +91,15 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
     )
     allp = sum(all(e[k] for k in CHECKS) for e in rows)
     strands = [sum(sum(e[r]["outline"].strands) for e in rows) for r in "bcd"]
+    failed = [sum(sum(e[r]["outline"].failures) for e in rows) for r in "bc"]
     fail_time = sum(any(e["d"]["outline"].strands[:14]) for e in rows)
     lines += [
         "",
         f"All six checks on {allp}/{n_seeds} seeds; default seed 0: "
         + ", ".join(f"{k} {ok(rows[0][k])}" for k in CHECKS)
         + f". Out-of-charge vehicle-days at P_E 0.5 over all seeds: never {strands[0]}, "
-        f"on_divergence {strands[1]}; with plan_time charging {strands[2]} (a failure within 14 "
+        f"on_divergence {strands[1]}; failed vehicle-days never {failed[0]}, on_divergence "
+        f"{failed[1]}; with plan_time charging {strands[2]} out of charge (a failure within 14 "
         f"days on {fail_time}/{n_seeds} seeds). Late vehicle-days at P_E 0.95: "
         f"{sum(sum(e['a']['late']) for e in rows)}.",
         "",

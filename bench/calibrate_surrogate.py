@@ -77,6 +77,7 @@ def _summary(args: tuple[dict, int, float]) -> RunOutline:
         planned=[sum(d["planned"]) for d in days],
         day1=days[0]["planned"],
         strands=[int(d["strand"]) for d in days],
+        failures=[int(d["strand"]) for d in days],  # the surrogate models strands only
     )
 
 

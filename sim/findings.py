@@ -3,7 +3,7 @@
 The paper reports, on its world (Sec. VI, Fig. 3 and 4): each vehicle serves six customers
 on day 1; with P_E = 0.95 the number served rises over 20 days and no plan fails; with
 P_E = 0.5 it "initially increases very quickly" and a plan fails on day 8. Our re-planning
-mode adds one: re-planning on divergence at P_E = 0.5 strands fewer vehicles than planning
+mode adds one: re-planning on divergence at P_E = 0.5 fails fewer vehicle-days than planning
 once a day. As checks (the thresholds are ours where the paper gives a picture, not a number):
 
 - ``d1``: every vehicle's day-1 plan serves 6 ± 1.5 customers;
@@ -12,7 +12,9 @@ once a day. As checks (the thresholds are ours where the paper gives a picture, 
 - ``fast`` (P_E 0.5): Σ customers planned over days 2–7 exceed P_E 0.95's (day 2 is the
   first that can learn, eq. (pe) needs two samples; day 7 the paper's "first seven days");
 - ``fail`` (P_E 0.5): a vehicle runs out of charge within the first 14 days ("two weeks");
-- ``ondiv`` (P_E 0.5): fewer out-of-charge vehicle-days with ``on_divergence`` than ``never``.
+- ``ondiv`` (P_E 0.5): fewer failed vehicle-days with ``on_divergence`` than ``never`` over
+  the days both ran. A failure is any of the engine's: out of charge, late, not back at the
+  depot; a re-plan that turns a strand into a late return has not avoided a failure.
 
 A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7, ``fail``
 without a failure before day 14, ``safe`` without one before day 20) or that needs a run not
@@ -40,7 +42,7 @@ CHECKS: dict[str, str] = {
     "safe": "P_E 0.95: no vehicle runs out of charge in 20 days",
     "fast": "P_E 0.5 rises faster at first (Σ planned on days 2–7 above P_E 0.95's)",
     "fail": "P_E 0.5: a plan fails (out of charge) within the first 14 days",
-    "ondiv": "P_E 0.5: on_divergence strands fewer vehicle-days than never",
+    "ondiv": "P_E 0.5: on_divergence fails fewer vehicle-days than never",
 }
 
 
@@ -51,6 +53,7 @@ class RunOutline:
     planned: Sequence[int]  # customers planned per day (fleet)
     day1: Sequence[int]  # customers planned per vehicle on day 1
     strands: Sequence[int]  # vehicles out of charge per day
+    failures: Sequence[int]  # vehicles failed per day: out of charge, late or not returned
 
     @classmethod
     def of(cls, result: RunResult) -> RunOutline:
@@ -58,6 +61,7 @@ class RunOutline:
             planned=result.planned_per_day(),
             day1=[v.customers_planned for v in result.days[0].vehicles],
             strands=[d.stranded for d in result.days],
+            failures=[d.failures for d in result.days],
         )
 
     @property
@@ -98,12 +102,13 @@ def paper_findings(
     else:
         passed["rise"], measured["rise"] = None, f"needs more than {RISE_WINDOW} days, ran {n}"
 
-    measured["safe"] = f"{sum(a.strands)} vehicle-days out of charge in {n} days"
-    if not any(a.strands) and n < SAFE_DAYS:  # none yet, but the paper's claim is 20 days
+    safe = a.strands[:SAFE_DAYS]  # the claim is about the paper's 20 days, not a longer run
+    measured["safe"] = f"{sum(safe)} vehicle-days out of charge in {len(safe)} days"
+    if not any(safe) and len(safe) < SAFE_DAYS:  # none yet, but the paper's claim is 20 days
         passed["safe"] = None
         measured["safe"] += f"; needs {SAFE_DAYS} to show it"
     else:
-        passed["safe"] = not any(a.strands)
+        passed["safe"] = not any(safe)
 
     lo, hi = FAST_DAYS
     if min(len(a.planned), len(b.planned)) >= hi:
@@ -124,7 +129,11 @@ def paper_findings(
     if on_divergence is None:
         passed["ondiv"], measured["ondiv"] = None, "no on_divergence run"
     else:
-        nd, nv = sum(on_divergence.strands), sum(b.strands)
+        d, m = on_divergence, min(len(on_divergence.failures), len(b.failures))
+        nd, nv = sum(d.failures[:m]), sum(b.failures[:m])
+        sd, sv = sum(d.strands[:m]), sum(b.strands[:m])
         passed["ondiv"] = nd < nv
-        measured["ondiv"] = f"{nd} with on_divergence, {nv} with never"
+        measured["ondiv"] = (
+            f"{nd} failed ({sd} out of charge) with on_divergence, {nv} ({sv}) with never"
+        )
     return Findings(passed, measured)

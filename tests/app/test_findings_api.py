@@ -34,7 +34,12 @@ def trio(server) -> dict[str, int]:
 def _outline_from_days(client, run_id: int) -> RunOutline:
     days = client.get(f"/runs/{run_id}/days").json()
     day1 = [v["customers_planned"] for v in days[0]["vehicles"]]
-    return RunOutline([d["customers_planned"] for d in days], day1, [d["stranded"] for d in days])
+    return RunOutline(
+        [d["customers_planned"] for d in days],
+        day1,
+        [d["stranded"] for d in days],
+        [d["failures"] for d in days],
+    )
 
 
 def test_findings_of_three_runs_match_their_days(server, trio) -> None:

@@ -5,9 +5,14 @@ from __future__ import annotations
 from sim.findings import CHECKS, RunOutline, paper_findings
 
 
-def _run(planned: list[int], day1: list[int] | None = None, strand_days: tuple = ()) -> RunOutline:
+def _run(
+    planned: list[int], day1: list[int] | None = None, strand_days: tuple = (), late_days=()
+) -> RunOutline:
     strands = [int(d + 1 in strand_days) for d in range(len(planned))]
-    return RunOutline(planned, day1 or [6, 6], strands)
+    late = [int(d + 1 in late_days) for d in range(len(planned))]
+    return RunOutline(
+        planned, day1 or [6, 6], strands, [s + x for s, x in zip(strands, late, strict=True)]
+    )
 
 
 def test_the_papers_story_passes_every_check() -> None:
@@ -47,3 +52,26 @@ def test_undecidable_checks_are_none_not_a_pass() -> None:
     assert f.passed["fail"] is None and f.measured["fail"].startswith("none in 3 days")
     assert paper_findings(short, _run([4, 4, 5], strand_days=(2,))).passed["fail"] is True
     assert f.lines()[1].startswith("– rise")
+
+
+def test_ondiv_counts_every_failure_not_only_strands() -> None:
+    """Re-planning that turns a strand into a late return has not avoided a failure."""
+    a = _run([12] * 20)
+    never = _run([12] * 20, strand_days=(3, 9))
+    assert paper_findings(a, never, _run([12] * 20, strand_days=(3,))).passed["ondiv"]
+    late = paper_findings(a, never, _run([12] * 20, strand_days=(3,), late_days=(9,)))
+    assert late.passed["ondiv"] is False
+    assert (
+        late.measured["ondiv"] == "2 failed (1 out of charge) with on_divergence, 2 (2) with never"
+    )
+    # over the days both ran: a run that stopped early is not better for it
+    assert not paper_findings(a, never, _run([12] * 2)).passed["ondiv"]  # 0 vs 0 by day 2
+    assert paper_findings(a, never, _run([12] * 5)).passed["ondiv"]  # 0 vs 1 by day 5
+
+
+def test_safe_is_about_the_first_20_days() -> None:
+    b = _run([12] * 25, strand_days=(8,))
+    f = paper_findings(_run([12] * 25, strand_days=(23,)), b)
+    assert f.passed["safe"] is True
+    assert f.measured["safe"] == "0 vehicle-days out of charge in 20 days"
+    assert paper_findings(_run([12] * 25, strand_days=(20,)), b).passed["safe"] is False

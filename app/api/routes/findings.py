@@ -34,7 +34,12 @@ def _outline(db: Session, run: RunRow, days: int) -> RunOutline:
         .where(VehicleDayRow.run_id == run.id, VehicleDayRow.day == 1)
         .order_by(VehicleDayRow.vehicle)
     )
-    return RunOutline([d.customers_planned for d in rows], list(day1), [d.stranded for d in rows])
+    return RunOutline(
+        [d.customers_planned for d in rows],
+        list(day1),
+        [d.stranded for d in rows],
+        [d.failures for d in rows],
+    )
 
 
 def _days_stored(db: Session, run: RunRow) -> int:
