@@ -16,9 +16,13 @@ from controllers.signals import BatchPlan, EdgeTrajectory, Plan0
 class Level0Agent:
     """SA0 + DM0 of one vehicle with the step-wise interface of the engine."""
 
-    def __init__(self, settings: Level0Settings | None = None) -> None:
+    def __init__(self, settings: Level0Settings | None = None, alpha_max: float = 0.5) -> None:
+        """``alpha_max``: the highest energy rate the plant can have (eq. alpha), SA0's prior
+        unless the settings give one; a lower prior would make the first traversal of every
+        edge plan with less energy than it may take."""
         self.settings = settings or Level0Settings()
-        self.sa0 = SituationalAwareness0(self.settings.alpha_prior, self.settings.dt)
+        prior = self.settings.alpha_prior
+        self.sa0 = SituationalAwareness0(alpha_max if prior is None else prior, self.settings.dt)
         self.dm0 = DecisionMaker0(self.settings)
         self._edge: Hashable | None = None
 

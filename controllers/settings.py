@@ -58,8 +58,11 @@ class Level0Settings(BaseModel):
     )
     a_max: float = Field(A_MAX, gt=0, description="|a| bound of eq. (CTcons) [m/s²].")
     delta_max: float = Field(DELTA_MAX, gt=0, description="|δ| bound of eq. (CTcons) [rad/s].")
-    alpha_prior: float = Field(
-        0.5, gt=0, description="SA0 prior α_max used on an edge before any traversal data."
+    alpha_prior: float | None = Field(
+        None,
+        gt=0,
+        description="SA0 prior α̂ on an edge before any traversal data; unset: the highest α "
+        "the plant can have (the world's alpha_max in the engine, 0.5 for a lone vehicle).",
     )
     horizon: int = Field(10, ge=2, le=60, description="LMPC horizon N [steps].")
     ss_trajectories: int = Field(

@@ -66,7 +66,10 @@ class Engine:
         l1 = config.level1_settings()
         self.sa1 = SituationalAwareness1(self.world.n_nodes, (t_lo, t_hi), (e_lo, e_hi), l1)
         self.dm1 = DecisionMaker1(l1)
-        self.agents = [Level0Agent(config.level0) for _ in range(config.world.n_vehicles)]
+        self.agents = [
+            Level0Agent(config.level0, config.world.alpha_max)
+            for _ in range(config.world.n_vehicles)
+        ]
         self.env = simpy.Environment()
         self.timers = {"level0": 0.0, "plant": 0.0, "level1": 0.0}
         self.edges: dict[str, EdgeLearning] = {}
@@ -131,7 +134,6 @@ class Engine:
             world=self.world,
             day=day,
             alpha=self.world.alpha_for_day(day),
-            day_start=self.env.now,
             on_arrival=self.on_arrival,
             record_traces=self.config.record_traces,
             timers=self.timers,

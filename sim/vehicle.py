@@ -77,7 +77,6 @@ class DayContext:
     world: World
     day: int
     alpha: np.ndarray  # TRUE α_ij of the day (plant only)
-    day_start: float  # env.now at the start of the day
     on_arrival: ArrivalHandler
     record_traces: bool
     timers: dict[str, float]  # accumulated wall time: level0, plant
@@ -140,8 +139,16 @@ def vehicle_process(
     min_soc = float(x[SOC])
     k = 0  # index of the current stop in the plan in force
 
+    # The day clock: time since the last wait plus whole control steps. Not env.now minus the
+    # day's start: env.now runs on through every day of the run, and its rounding grows with
+    # it (1e-8 s by day 1000, enough to mark late a vehicle back exactly at the limit).
+    clock = {"base": 0.0, "steps": 0}
+
     def now() -> float:
-        return env.now - ctx.day_start
+        return clock["base"] + clock["steps"] * dt
+
+    def waited(duration: float) -> None:
+        clock["base"], clock["steps"] = now() + duration, 0
 
     def record(u=(0.0, 0.0), edge=(-1, -1), pi0=(math.nan, math.nan)) -> None:
         if ctx.record_traces:
@@ -157,6 +164,7 @@ def vehicle_process(
             wait = min(duration, max(limit - now(), 0.0))
             if wait > 0:
                 yield env.timeout(wait)
+                waited(wait)
             x[SOC] = min(cfg.battery, x[SOC] + cfg.charge_rate * wait)
             visits[-1].charge_time = wait
             record()
@@ -200,6 +208,7 @@ def vehicle_process(
             xs.append(x.copy())
             us.append(u)
             yield env.timeout(dt)
+            clock["steps"] += 1
             min_soc = min(min_soc, float(x[SOC]))
             rest = rest + 1 if x[3] <= s.stop_speed else 0
             if rest >= STALL_STEPS and restarts < MAX_RESTARTS and not agent.is_arrived(x):

@@ -148,9 +148,10 @@ def _one_vehicle(
     days_alpha: float | None = None,
     strands: list | None = None,
     settings: Level0Settings | None = None,
+    start: float = 0.0,
 ):
     world = generate_world(world_cfg, 0)
-    env = simpy.Environment()
+    env = simpy.Environment(initial_time=start)  # start: env.now when the day begins
     agent = Level0Agent(settings or Level0Settings())
     alpha = np.full((world.n_nodes, world.n_nodes), days_alpha or 0.3)
     events = []
@@ -163,7 +164,7 @@ def _one_vehicle(
         if strands is not None:
             strands.append(obs)
 
-    ctx = DayContext(world, 1, alpha, 0.0, on_arrival, True, {"level0": 0.0, "plant": 0.0},
+    ctx = DayContext(world, 1, alpha, on_arrival, True, {"level0": 0.0, "plant": 0.0},
                      on_strand=on_strand)  # fmt: skip
     plan = VehiclePlan(0, tuple(stops), served=tuple(s.node for s in stops if s.node not in (0,)))
     out: list[VehicleDay] = []
@@ -208,6 +209,21 @@ def test_time_limit_marks_the_vehicle_late_and_stops_it() -> None:
     assert world.distances[0, 1] > 10  # cannot be done in 5 s
     assert vd.late and vd.failed and not vd.stranded
     assert vd.end_time == pytest.approx(5.0, abs=0.11)
+
+
+def test_the_day_clock_does_not_drift_with_the_runs_time() -> None:
+    """A day that starts after 1000 paper days (env.now = 160 000 s) keeps an exact clock:
+    its times are whole control steps, as on day 1. Counted as env.now minus the day's start
+    they were off by up to ~1e-8 s, more than the time limit's tolerance."""
+    cfg = WorldConfig(n_customers=2, n_chargers=0, grid_size=100.0, time_limit=1000.0)
+    stops = [Stop(0, 100.0, 0.0), Stop(1, 50.0, 100.0), Stop(0, 0.0, 200.0)]
+    runs = [_one_vehicle(cfg, stops, start=t0)[2] for t0 in (0.0, 160_000.0)]
+    dt = Level0Settings().dt
+    for vd in runs:
+        assert vd.returned and len(vd.trace.t) > 100
+        assert np.abs(vd.trace.t - np.round(vd.trace.t / dt) * dt).max() < 1e-12
+    assert np.array_equal(runs[0].trace.t, runs[1].trace.t)
+    assert runs[0].end_time == runs[1].end_time
 
 
 def _charge_gap(vd: VehicleDay) -> int:
@@ -344,3 +360,17 @@ def test_directed_learning_records_each_direction_with_its_own_bounds() -> None:
         assert key == f"{rec.i}-{rec.j}"
         for b in rec.bounds:  # the bounds of day d are learned from that direction's samples
             assert b.count == sum(1 for o in rec.observations if o[0] <= b.day)
+
+
+def test_sa0s_prior_is_the_worlds_highest_alpha_unless_set() -> None:
+    """A world whose α reaches 0.8 must not start Level 0 from the paper's 0.5: the first
+    traversal of every edge would plan with less energy than it may take."""
+    world = {**SMALL, "alpha_min": 0.3, "alpha_max": 0.8}
+    engine = Engine(RunConfig(days=1, seed=1, world=world))
+    assert {a.sa0.alpha_hat((0, 1)) for a in engine.agents} == {0.8}
+    engine = Engine(RunConfig(days=1, seed=1, world=world, level0={"alpha_prior": 0.9}))
+    assert {a.sa0.alpha_hat((0, 1)) for a in engine.agents} == {0.9}
+    assert Level0Agent().sa0.alpha_hat((0, 1)) == 0.5  # a lone vehicle: the paper's α_max
+    # a preset changed to another world keeps following it
+    cfg = RunConfig(days=1, seed=1, world=SMALL).with_overrides(world={"alpha_max": 0.7})
+    assert {a.sa0.alpha_hat((0, 1)) for a in Engine(cfg).agents} == {0.7}
