@@ -198,8 +198,13 @@ class RunExecutor:
         if not self.day_timeout_s:
             return
         now = time.monotonic()
+        with self._lock:  # only runs this pool is executing (another server process may own
+            # a run this one handled before: it times and kills its own workers)
+            ours = [r for r, task in self._tasks.items() if not task.ready()]
         with factory() as s:
-            running = running_days(s, self.submitted)
+            running = running_days(s, ours)
+        workers = {p.pid for p in mp.active_children()}
+        running = {r: v for r, v in running.items() if v[2] in workers}
         for run_id in set(self._day_seen) - set(running):
             del self._day_seen[run_id]
         for run_id, (claim, day, pid) in running.items():
@@ -218,14 +223,16 @@ class RunExecutor:
                 f"(HIERCTL_DAY_TIMEOUT_S); its worker (pid {pid}) was stopped"
             )
             log.error("run %s: %s", run_id, reason)
-            # only a process of our own pool: a pid from the database could be anyone's
-            if pid is not None and pid in {p.pid for p in mp.active_children()}:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(pid, signal.SIGKILL)
+            with contextlib.suppress(ProcessLookupError):  # a worker of our own pool (above)
+                os.kill(pid, signal.SIGKILL)
             with self._lock:  # its task will never complete: the worker is gone
                 self._tasks.pop(run_id, None)
                 self._dispatched_at.pop(run_id, None)
                 self._retries.pop(run_id, None)
+                # the pool is starting a worker in its place: runs queued behind the killed
+                # one wait for it, which is no sign of a stuck pool (_restart_if_stuck)
+                for other in self._dispatched_at:
+                    self._dispatched_at[other] = now
             self._stalled[run_id] = (claim, reason)
             self._record_stalled(factory, run_id, claim, reason)
 

@@ -131,12 +131,15 @@ def test_a_pool_whose_idle_worker_hangs_is_replaced_and_the_run_executes(tmp_pat
         engine.dispose()
 
 
-def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_path) -> None:
+def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(
+    tmp_path, caplog
+) -> None:
     """A worker stopped (SIGSTOP: hung) while it executes a run never stores its day nor
     reaches the cancel check. After the day timeout its worker is killed even while the
     database is locked (a worker hung inside its day's transaction holds the lock itself);
     the run is failed with the reason (resumable) once the database is free, and the next
-    run executes on the worker that replaces it."""
+    run executes on the worker that replaces it, without the pool being taken for stuck (the
+    next run waited behind the hung one longer than ``stuck_s``)."""
     import os
     import signal
 
@@ -145,7 +148,10 @@ def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_p
     upgrade(url)
     engine = make_engine(url, 1000)
     factory = make_session_factory(engine)
-    ex = RunExecutor(url, workers=1, busy_timeout_ms=200, watch_s=0.2, day_timeout_s=10.0)
+    caplog.set_level(logging.WARNING, logger="hierctl.executor")
+    ex = RunExecutor(
+        url, workers=1, busy_timeout_ms=200, watch_s=0.2, stuck_s=8.0, day_timeout_s=10.0
+    )
 
     def wait_for(run_id: int, done: tuple[str, ...], limit_s: float) -> RunRow:
         t0 = time.monotonic()
@@ -187,6 +193,8 @@ def test_a_run_whose_worker_hangs_mid_day_fails_and_the_pool_runs_the_next(tmp_p
         assert "did not finish within 10 s" in run.error and "resume" in run.error
         assert run.days_done < 10 and run.claim is None
         assert wait_for(after, ("succeeded", "failed"), 90).status == "succeeded"
+        assert "did not finish within 10 s" in caplog.text
+        assert "the pool is stuck" not in caplog.text
     finally:
         lock.close()
         ex.shutdown()
