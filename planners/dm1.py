@@ -92,7 +92,8 @@ class DecisionMaker1:
             charge_policy=self.settings.charge_policy,
         )
         if not route.feasible:
-            route = self._rescue(prob, state, todo, plan_rest)
+            expected = None if model is None else problem.with_weights(*model.expected())
+            route = self._rescue(prob, state, todo, plan_rest, expected)
         return self._vehicle_plan(prob, state.vehicle, route, state.soc, state.time)
 
     def _rescue(
@@ -101,16 +102,24 @@ class DecisionMaker1:
         state: VehicleState,
         todo: Sequence[int],
         plan_rest: Sequence[int] = (),
+        expected: ProblemData | None = None,
     ) -> Route:
         """The least bad route when none is feasible under the bounds (``feasible=False``).
 
-        If the depot is within the SOC, the direct way home (the vehicle will be late, not
-        stranded); at a charger, a full charge and home. Otherwise every way out falls
-        short of energy under the upper bounds, and the rescue takes the one that falls
-        short the least (the highest lowest SOC along it): each charger with a full charge
-        there and the best route on, the direct way home, and the rest of the plan in
-        force. The last is what the vehicle would have done without the re-plan, so a
-        re-plan never trades it for a way out the bounds rate worse.
+        The ways out: the rest of the plan in force (what the vehicle would do without the
+        re-plan), the direct way home, and each charger with a full charge there and the
+        best route on (at a charger: the charge the way home needs, then home).
+
+        1. If some way is still *expected* to succeed (feasible under ``expected``, the
+           middle of SA1's bounds, :meth:`EdgeBounds.expected`), the re-plan takes it: the
+           plan in force if it is one, else the one that falls short the least under the
+           upper bounds. A shortfall under the upper bounds is a risk, not a certainty; a
+           way out that is late even under the expected times fails for sure.
+        2. Else, if the depot is within the SOC, the direct way home (late, not stranded);
+           at a charger, the charge the way home needs and home.
+        3. Else every way falls short of energy under the upper bounds, and the rescue
+           takes the one that falls short the least (the highest lowest SOC), so a re-plan
+           never trades the plan in force for a way out the bounds rate worse.
         """
         node, depot = state.node, prob.depot
         home = (node,) if node == depot else (node, depot)
@@ -118,27 +127,48 @@ class DecisionMaker1:
         def go_home(charge: float = 0.0) -> Route:
             return Route(home, (charge,) + (0.0,) * (len(home) - 1), (), float("inf"), False)
 
-        if not prob.chargers or state.soc - float(prob.energy[node, depot]) >= (
-            prob.reserve_soc - 1e-9
-        ):
-            return go_home()
-        if node in prob.chargers:  # the router already tried every charge here: fill up, go
-            return go_home((prob.battery_capacity - state.soc) / prob.charge_rate)
-        ways = [
-            self._via_charger(prob, state, todo, c)
-            for c in sorted(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
-        ]
-        rest = tuple(plan_rest)
-        if len(rest) > 1 and rest[0] == node and rest[-1] == depot:
-            charges = distribute_charge(prob, rest, state.soc, self.settings.charge_policy)
-            served = tuple(v for v in rest[1:] if prob.kinds[v] is NodeKind.CUSTOMER)
-            ways.append(Route(rest, charges, served, float("inf"), False))
-        ways.append(go_home())
-
         def lowest_soc(route: Route) -> float:
             return min(s.soc_ref for s in _stops(prob, route, state.soc, state.time))
 
+        home_energy = float(prob.energy[node, depot])
+        at_charger = node in prob.chargers
+        if at_charger:  # the router already tried every charge here: what home needs, go
+            need = home_energy + prob.reserve_soc - state.soc
+            room = prob.battery_capacity - state.soc
+            homeward = go_home(min(max(need, 0.0), room) / prob.charge_rate)
+        else:
+            homeward = go_home()
+        rest = tuple(plan_rest)
+        kept = None
+        if len(rest) > 1 and rest[0] == node and rest[-1] == depot:
+            charges = distribute_charge(prob, rest, state.soc, self.settings.charge_policy)
+            served = tuple(v for v in rest[1:] if prob.kinds[v] is NodeKind.CUSTOMER)
+            kept = Route(rest, charges, served, float("inf"), False)
+        ways = [] if at_charger else [
+            self._via_charger(prob, state, todo, c)
+            for c in sorted(prob.chargers, key=lambda j: (float(prob.energy[node, j]), j))
+        ]  # fmt: skip
+        ways += [w for w in (kept, homeward) if w is not None]
+        if expected is not None:
+            hopeful = [w for w in ways if self._succeeds(expected, w, state)]
+            if kept in hopeful:
+                return kept
+            if hopeful:
+                return max(hopeful, key=lowest_soc)
+        if not prob.chargers or at_charger or state.soc - home_energy >= prob.reserve_soc - 1e-9:
+            return homeward
         return max(ways, key=lowest_soc)  # the first of equals: chargers, cheapest first
+
+    @staticmethod
+    def _succeeds(problem: ProblemData, route: Route, state: VehicleState) -> bool:
+        """``route`` from the vehicle's state keeps SOC ≥ reserve and is back by the limit
+        under ``problem``'s weights (with the route's own charge times)."""
+        stops = _stops(problem, route, state.soc, state.time)
+        end = stops[-1].k_ref + stops[-1].charge_time
+        return (
+            min(s.soc_ref for s in stops) >= problem.reserve_soc - 1e-9
+            and end <= problem.time_limit + 1e-9
+        )
 
     def _via_charger(
         self, prob: ProblemData, state: VehicleState, todo: Sequence[int], charger: int

@@ -56,6 +56,16 @@ class EdgeBounds:
         """(T̂, Ê) upper bounds, the weights DM1 plans with."""
         return self.time_hi, self.energy_hi
 
+    def expected(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T, E) expected under the uniform model of eq. (pe): the middle of [â, b̂] on
+        edges with two or more samples, the upper bound where the prior still stands (with
+        no data its middle would be a guess, not an expectation)."""
+        learned = self.counts >= 2
+        return (
+            np.where(learned, 0.5 * (self.time_lo + self.time_hi), self.time_hi),
+            np.where(learned, 0.5 * (self.energy_lo + self.energy_hi), self.energy_hi),
+        )
+
 
 @dataclass(frozen=True)
 class Stop:

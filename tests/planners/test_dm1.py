@@ -157,3 +157,45 @@ def test_improvement_budget_counts_labels_and_more_work_serves_more() -> None:
     assert served[0] < served[1] < served[2]
     route = route_group(problem, list(problem.customers[:6]))
     assert route.work > 0
+
+
+def _bounds(problem: ProblemData, lo: float) -> EdgeBounds:
+    """SA1's model with every edge learned: upper bounds = the problem's weights, lower
+    bounds = ``lo`` × those."""
+    n = problem.n_nodes
+    return EdgeBounds(lo * problem.time, problem.time.copy(), lo * problem.energy,
+                      problem.energy.copy(), np.full((n, n), 5))  # fmt: skip
+
+
+def test_rescue_keeps_a_plan_still_expected_to_succeed_over_a_way_out_certain_to_be_late() -> None:
+    """At customer 1 with SOC 24 the plan in force 1 → 2 → 0 falls short by 1 under the upper
+    bounds, but not under the expected ones (the middle of SA1's bounds); the charger is
+    within reach, but its full charge makes the vehicle late even at expected times."""
+    kinds = ("depot", "customer", "customer", "charger")
+    energy = {(0, 1): 25, (0, 2): 15, (0, 3): 40, (1, 2): 10, (1, 3): 10, (2, 3): 30}
+    edges = {ij: (e / 2.0, float(e)) for ij, e in energy.items()}
+    problem = ProblemData.from_edges(kinds, edges, time_limit=30.0)
+    state = VehicleState(0, 1, 24.0, 0.0)
+    dm1 = DecisionMaker1()
+    # the bounds alone (no model): the way that falls short the least, the charger
+    alone = dm1.replan(problem, state, [2], plan_rest=(1, 2, 0))
+    assert not alone.feasible and alone.nodes[:2] == (1, 3)
+    assert alone.stops[-1].k_ref > problem.time_limit
+    kept = dm1.replan(problem, state, [2], _bounds(problem, 0.7), plan_rest=(1, 2, 0))
+    assert not kept.feasible and kept.nodes == (1, 2, 0) and kept.served == (2,)
+    assert min(s.soc_ref for s in kept.stops) == pytest.approx(-1.0)  # under the upper bounds
+    # nothing expected to succeed (lower = upper): the old rule, the charger
+    tight = dm1.replan(problem, state, [2], _bounds(problem, 1.0), plan_rest=(1, 2, 0))
+    assert tight.nodes[:2] == (1, 3)
+
+
+def test_rescue_at_a_charger_charges_what_the_way_home_needs() -> None:
+    """At charger 3 with SOC 10 the depot is 40 away: 10 s at 3 /s, then home (late)."""
+    kinds = ("depot", "customer", "customer", "charger")
+    energy = {(0, 1): 25, (0, 2): 15, (0, 3): 40, (1, 2): 10, (1, 3): 10, (2, 3): 30}
+    edges = {ij: (e / 2.0, float(e)) for ij, e in energy.items()}
+    problem = ProblemData.from_edges(kinds, edges, time_limit=25.0)
+    new = DecisionMaker1().replan(problem, VehicleState(0, 3, 10.0, 0.0), [2])
+    assert not new.feasible and new.nodes == (3, 0)
+    assert new.stops[0].charge_time == pytest.approx(10.0)  # not the 30 s of a full charge
+    assert new.stops[-1].soc_ref == pytest.approx(0.0)
