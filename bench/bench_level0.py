@@ -9,6 +9,7 @@ import numpy as np
 
 from bench._report import machine_line, write_section
 from controllers.agent import Level0Agent
+from controllers.sa0 import SituationalAwareness0
 from controllers.settings import Level0Settings
 from sim.edge_experiment import EdgeExperimentConfig, run_edge_experiment
 
@@ -35,7 +36,7 @@ def main() -> None:
                 seed=r,
                 soc_ref=20.0,
             )
-            agent.sa0 = Level0Agent(settings).sa0  # fresh SA0/SS per edge, solvers shared
+            agent.sa0 = SituationalAwareness0(0.5, settings.dt)  # fresh SA0/SS per edge
             agent.dm0.safe_sets.clear()
             res = run_edge_experiment(cfg, agent)
             t_min = res["analytic_min_time"]

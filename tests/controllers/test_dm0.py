@@ -3,6 +3,7 @@ import numpy as np
 from controllers.agent import Level0Agent
 from controllers.dm0 import DecisionMaker0
 from controllers.dynamics import Constraints
+from controllers.sa0 import SituationalAwareness0
 from controllers.signals import EdgeTrajectory
 from sim.plant import Plant
 
@@ -70,10 +71,15 @@ def test_bad_inputs_are_value_errors() -> None:
 
 
 def test_a_traversal_does_not_depend_on_earlier_solves() -> None:
-    """Solvers are shared across vehicles and runs; their warm-start memory must not leak."""
-    first = _drive(Level0Agent(), alpha=0.3)
-    _drive(Level0Agent(), alpha=0.4, heading=1.2)  # unrelated solves in between
-    again = _drive(Level0Agent(), alpha=0.3)
+    """A vehicle's LMPC keeps qpOASES's warm-start memory from one QP to the next; reset at
+    every departure, it must not carry into the next traversal (a resumed run starts with
+    fresh solvers and must compute the same numbers)."""
+    agent = Level0Agent()
+    first = _drive(agent, alpha=0.3)
+    _drive(agent, alpha=0.4, heading=1.2)  # the same solver, other QPs in between
+    agent.dm0.safe_sets.clear()  # forget what was learned: only the solver's memory is left
+    agent.sa0 = SituationalAwareness0(0.5, agent.settings.dt)
+    again = _drive(agent, alpha=0.3)
     np.testing.assert_array_equal(first.states, again.states)
     np.testing.assert_array_equal(first.inputs, again.inputs)
 

@@ -166,7 +166,7 @@ async function findRun(id) {
   try {
     return await api(`/runs/${id}`);
   } catch (e) {
-    if (e instanceof ApiError && e.status === 404) return null;
+    if (e instanceof ApiError && (e.status === 404 || e.status === 422)) return null; // 422: an id no run can have
     throw e;
   }
 }
