@@ -518,8 +518,8 @@ def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
         for active in (True, False):
             srv.start()
             with srv.client() as c:
-                if active:  # one worker busy, the other idle
-                    run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
+                if active:  # one worker busy, the other idle (200 days: still running)
+                    run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
                     wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
                 else:
                     assert c.get(f"/runs/{run_id}").json()["status"] == "interrupted"
@@ -573,7 +573,8 @@ def test_config_overrides_any_field_and_top_level_fields_win(server) -> None:
 
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
-        run_id = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
+        # 200 days: still running when the cancel arrives (20 small days take ~6 s)
+        run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running")
         # a running run cannot be deleted (checked before the cancel: once cancel is asked the
         # run may stop between two requests, and a stopped run may be deleted)
@@ -582,7 +583,7 @@ def test_cancel_and_delete(server) -> None:
         assert r.status_code == 202 and r.json()["cancel_requested"]
         run = wait_for(c, run_id, finished)
         assert run["status"] == "cancelled"
-        assert run["progress"]["days_done"] < 20
+        assert run["progress"]["days_done"] < 200
         assert c.post(f"/runs/{run_id}/cancel").status_code == 409
         assert c.get("/runs", params={"status": "cancelled"}).json()["total"] >= 1
         assert c.delete(f"/runs/{run_id}").status_code == 204

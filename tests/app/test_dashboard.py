@@ -600,19 +600,19 @@ def launched_focus(server: Server, run_id: int) -> list[int]:
 
 def test_cancel_from_the_list(page, server) -> None:
     with api(server) as c:
-        rid = c.post("/runs", json={**SMALL, "days": 30}).json()["id"]
+        rid = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
     page.evaluate("() => window.hierctl.refreshRuns()")
     button = page.locator(f"tr[data-run-id='{rid}'] button.cancel")
     button.click()
     page.wait_for_selector(f"tr[data-run-id='{rid}'][data-status='cancelled']", timeout=TIMEOUT_MS)
     with api(server) as c:
         run = c.get(f"/runs/{rid}").json()
-    assert run["status"] == "cancelled" and run["progress"]["days_done"] < 30
+    assert run["status"] == "cancelled" and run["progress"]["days_done"] < 200
 
 
 def test_an_active_run_offers_cancel_not_extend_and_shows_a_pending_cancel(page, server) -> None:
     with api(server) as c:
-        rid = c.post("/runs", json={**SMALL, "days": 30}).json()["id"]
+        rid = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
         wait_for(c, rid, lambda r: r["status"] == "running", timeout=120)
     page.evaluate("() => window.hierctl.refreshRuns()")
     page.evaluate(f"() => window.hierctl.openRun({rid})")
