@@ -354,37 +354,45 @@ def run_status(session: Session, run_id: int) -> str | None:
     return session.scalar(select(RunRow.status).where(RunRow.id == run_id))
 
 
-def settle_unrecorded(session: Session, run_id: int, claim: str, reason: str) -> str | None:
-    """A run whose worker could not write to the database, still ``running`` under the
-    worker's ``claim`` → ``interrupted`` (resumable from its last stored day), or
-    ``cancelled`` if a cancel was requested. Guarded by the claim: a run claimed again since is
-    left alone. Returns the new status, None if nothing changed."""
-    cancel = session.scalar(
-        select(RunRow.cancel_requested).where(
-            RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running"
-        )
-    )
+def _settle_claimed(
+    session: Session, run_id: int, claim: str, status: str, error: str | None, event: dict
+) -> str | None:
+    """End a run still ``running`` under ``claim`` whose worker cannot finish it: ``status``
+    with ``error`` (``interrupted`` keeps no finish time: it resumes), or ``cancelled`` if a
+    cancel was requested. Guarded by the claim: a run claimed again since is left alone.
+    Returns the new status, None if nothing changed."""
+    ours = (RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
+    cancel = session.scalar(select(RunRow.cancel_requested).where(*ours))
     if cancel is None:
         return None
-    status = "cancelled" if cancel else "interrupted"
+    if cancel:
+        status, error, event = "cancelled", None, {}
     n = session.execute(
         update(RunRow)
-        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
+        .where(*ours)
         .values(
             status=status,
             claim=None,
             cancel_requested=False,
-            finished_at=utcnow() if cancel else None,
-            error=None
-            if cancel
-            else f"the worker could not write to the database ({reason}); POST .../resume",
+            finished_at=None if status == "interrupted" else utcnow(),
+            error=error,
         )
     ).rowcount
     if not n:
         return None
-    data = {"status": status} if cancel else {"status": status, "reason": "database write failed"}
-    session.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
+    session.add(
+        EventRow(run_id=run_id, kind="run_finished", day=None, data={"status": status, **event})
+    )
     return status
+
+
+def settle_unrecorded(session: Session, run_id: int, claim: str, reason: str) -> str | None:
+    """A run whose worker could not write to the database → ``interrupted`` (resumable from
+    its last stored day), or ``cancelled`` if a cancel was requested."""
+    error = f"the worker could not write to the database ({reason}); POST .../resume"
+    return _settle_claimed(
+        session, run_id, claim, "interrupted", error, {"reason": "database write failed"}
+    )
 
 
 def running_days(
@@ -405,32 +413,9 @@ def running_days(
 def fail_stalled(session: Session, run_id: int, claim: str, reason: str) -> str | None:
     """A run whose day has taken longer than the day timeout (``reason`` says how long) →
     ``failed`` (resumable), or ``cancelled`` if a cancel was requested: a hung worker never
-    reaches its between-days cancel check. Guarded by the claim, as :func:`settle_unrecorded`.
-    Returns the new status, None if nothing changed."""
-    cancel = session.scalar(
-        select(RunRow.cancel_requested).where(
-            RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running"
-        )
-    )
-    if cancel is None:
-        return None
-    status = "cancelled" if cancel else "failed"
-    n = session.execute(
-        update(RunRow)
-        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
-        .values(
-            status=status,
-            claim=None,
-            cancel_requested=False,
-            finished_at=utcnow(),
-            error=None if cancel else f"{reason}; POST .../resume",
-        )
-    ).rowcount
-    if not n:
-        return None
-    data = {"status": status} if cancel else {"status": status, "error": reason}
-    session.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
-    return status
+    reaches its between-days cancel check."""
+    error = f"{reason}; POST .../resume"
+    return _settle_claimed(session, run_id, claim, "failed", error, {"error": reason})
 
 
 def fail_unclaimed(session: Session, run_id: int, attempts: int, reason: str) -> bool:

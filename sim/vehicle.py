@@ -142,13 +142,10 @@ def vehicle_process(
     # The day clock: time since the last wait plus whole control steps. Not env.now minus the
     # day's start: env.now runs on through every day of the run, and its rounding grows with
     # it (1e-8 s by day 1000, enough to mark late a vehicle back exactly at the limit).
-    clock = {"base": 0.0, "steps": 0}
+    clock_base, clock_steps = 0.0, 0
 
     def now() -> float:
-        return clock["base"] + clock["steps"] * dt
-
-    def waited(duration: float) -> None:
-        clock["base"], clock["steps"] = now() + duration, 0
+        return clock_base + clock_steps * dt
 
     def record(u=(0.0, 0.0), edge=(-1, -1), pi0=(math.nan, math.nan)) -> None:
         if ctx.record_traces:
@@ -164,7 +161,7 @@ def vehicle_process(
             wait = min(duration, max(limit - now(), 0.0))
             if wait > 0:
                 yield env.timeout(wait)
-                waited(wait)
+                clock_base, clock_steps = now() + wait, 0
             x[SOC] = min(cfg.battery, x[SOC] + cfg.charge_rate * wait)
             visits[-1].charge_time = wait
             record()
@@ -208,7 +205,7 @@ def vehicle_process(
             xs.append(x.copy())
             us.append(u)
             yield env.timeout(dt)
-            clock["steps"] += 1
+            clock_steps += 1
             min_soc = min(min_soc, float(x[SOC]))
             rest = rest + 1 if x[3] <= s.stop_speed else 0
             if rest >= STALL_STEPS and restarts < MAX_RESTARTS and not agent.is_arrived(x):
