@@ -23,4 +23,4 @@ lint:
 # Regenerate the pinned lock files from pyproject.toml.
 lock:
 	$(VENV)/bin/uv pip compile pyproject.toml -o requirements.lock --python-version 3.11 -q
-	$(VENV)/bin/uv pip compile pyproject.toml --extra dev -o requirements-dev.lock --python-version 3.11 -q
+	$(VENV)/bin/uv pip compile pyproject.toml --extra dev --extra postgres -o requirements-dev.lock --python-version 3.11 -q

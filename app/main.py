@@ -1,25 +1,28 @@
 """The FastAPI application: routes under /api/v1, OpenAPI at /docs.
 
-On start it upgrades the database (Alembic), marks runs a dead server left queued or running
-as interrupted, and starts the embedded worker pool; on shutdown it stops the pool and marks
-what was still active as interrupted, so every run can be resumed from its last stored day.
+On start it upgrades the database (Alembic), connects to the Dask scheduler given by
+``HIERCTL_SCHEDULER`` or starts an embedded ``LocalCluster``, and starts the run supervisor
+(app/cluster.py), which adopts the runs of the database: queued runs start, runs whose worker
+was lost resume. On shutdown an embedded cluster stops with the server and its runs become
+interrupted (resumable); with an external scheduler they run on, and a server started later
+shows their progress.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
+from contextlib import ExitStack, asynccontextmanager
 
 from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
 
 from app import dashboard
 from app.api import errors
 from app.api.routes import days, edges, events, findings, plan, presets, runs, traces, world
+from app.cluster import Supervisor, connect
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
-from app.executor import RunExecutor
-from app.runs import mark_interrupted
 from app.settings import Settings
 
 API_PREFIX = "/api/v1"
@@ -35,26 +38,32 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.startup_tasks:
             upgrade(url)
         db = make_engine(url, settings.sqlite_busy_timeout_ms)
-        app.state.session_factory = make_session_factory(db)
-        if settings.startup_tasks:
-            with app.state.session_factory.begin() as s:
-                ids = mark_interrupted(s)
-            if ids:
-                log.warning("runs %s were left active by a stopped server: interrupted", ids)
-        app.state.executor = RunExecutor(
-            url,
-            settings.run_workers,
-            settings.sqlite_busy_timeout_ms,
-            nice=settings.run_worker_nice,
-            day_timeout_s=settings.day_timeout_s,
+        app.state.session_factory = factory = make_session_factory(db)
+        stack = ExitStack()
+        # in a thread: distributed's synchronous API runs its own event loop, not uvicorn's
+        client = await run_in_threadpool(
+            stack.enter_context,
+            connect(settings.scheduler, settings.run_workers, settings.run_worker_nice),
         )
-        app.state.executor.start()
+        app.state.supervisor = supervisor = Supervisor(
+            client,
+            factory,
+            url,
+            lease_s=settings.lease_s,
+            day_timeout_s=settings.day_timeout_s,
+            attempts=settings.run_attempts,
+            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+        )
+        supervisor.start()
         try:
             yield
         finally:
-            app.state.executor.shutdown()
-            with app.state.session_factory.begin() as s:
-                mark_interrupted(s, only=app.state.executor.submitted)
+            supervisor.stop()
+            if not settings.scheduler:  # the embedded workers stop with us
+                stopped = supervisor.interrupt_submitted()
+                if stopped:
+                    log.warning("runs %s: interrupted by the shutdown", stopped)
+            await run_in_threadpool(stack.close)
             db.dispose()
 
     app = FastAPI(

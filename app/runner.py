@@ -1,286 +1,315 @@
-"""Execute one stored run in a worker process: engine day by day, one commit per day.
+"""The task that executes one stored run on a Dask worker: day by day, one commit per day.
 
-The worker claims the run (queued → running, with a fresh claim token), rebuilds the engine
-from the stored config, restores the learning history (SA1's samples from the stored edge
-observations; SA0's α̂ and DM0's safe sets replayed from the stored traces), then runs the
-remaining days. Each day is written in ONE transaction that first checks the claim, so a
-worker left behind by a dead server (its run marked interrupted meanwhile) stops without
-writing. Between days it honours a cancel request.
+It takes the run's lease (``claim``, or ``take_over`` of a run whose lease expired: its last
+worker was lost), rebuilds the engine from the stored config and history (app/history.py),
+and runs the remaining days. A thread renews the lease while a day runs. Each day is ONE
+transaction whose first statement proves the lease is still ours, so a task that lost its
+lease (its worker was taken for dead and the run resumed elsewhere) stops without writing:
+a run never executes twice at once. Between days it honours a cancel request and stops,
+``interrupted``, when its worker is closing (the scheduler is gone or the worker restarts).
+
+A database that refuses a write (SQLite locked, PostgreSQL restarting) is waited for: the
+day's result stays in memory and is written once it can be; nothing stored is lost.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import threading
 import time
 import traceback
 import uuid
-from collections.abc import Iterable
+from collections.abc import Callable
+from datetime import timedelta
+from typing import Any, TypeVar
 
-import numpy as np
 from sqlalchemy import delete, select, update
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import store
-from app.db.models import EdgeBoundRow, EdgeObservationRow, EventRow, RunRow, TraceRow, utcnow
+from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory
-from controllers.frame import EdgeFrame
-from controllers.safe_set import SafeSet, StoredTrajectory
+from app.history import day_bounds, level0_history, restore_history, start_bounds
+from app.lifecycle import RunStatus, lease_expired, transition
 from sim.config import RunConfig
 from sim.engine import Engine
-from sim.results import EdgeDayBounds, EdgeLearning
+
+LEASE_S = 30.0  # a lease not renewed for this long has expired: its worker is taken for lost
+ATTEMPTS = 3  # claims of one run per queueing: a run that loses its worker more often fails
+DB_WAIT_S = 300.0  # how long a write waits for an unavailable database before giving up
+
+log = logging.getLogger("hierctl.runner")
+T = TypeVar("T")
 
 
 class Stop(Exception):
-    """The run is no longer ours (interrupted by a restart, deleted) or was cancelled."""
+    """The lease is no longer ours: the run was taken over, interrupted or deleted."""
 
 
-def restore_history(
-    engine: Engine, observations: Iterable[EdgeObservationRow], traces: Iterable[TraceRow] = ()
-) -> int:
-    """Feed the stored history to a fresh engine; returns the number of SA1 samples.
-
-    SA1 gets every stored ô1 (the same samples it saw, so m̂1 is the same as at the end of
-    the stored days). Level 0 replays each stored traversal as the vehicle process handed it
-    over at the end of the edge: SA0's least-squares α estimate (eq. alphaestimate, exact) and
-    DM0's safe set SS^{r+1} = SS^r ∪ the executed trajectory. The stored trace keeps the
-    arrival state at rest (v = 0, where the engine saw v ≤ stop_speed), so the restored last
-    point of each safe-set trajectory differs from the original by that speed.
-    """
-    n = 0
-    for o in observations:
-        engine.sa1.add_sample(o.from_node, o.to_node, o.time, o.energy)
-        rec = engine.edges.setdefault(f"{o.i}-{o.j}", EdgeLearning(o.i, o.j))
-        rec.observations.append((o.day, o.vehicle, o.time, o.energy))
-        n += 1
-    for tr in traces:
-        if tr.data is None or tr.vehicle >= len(engine.agents):
-            continue
-        cols = store.unpack_trace(tr.data)
-        agent = engine.agents[tr.vehicle]
-        for t in tr.traversals:
-            _replay_traversal(engine, agent, cols, t)
-    return n
+def _when_available(write: Callable[[], T], what: str, wait_s: float = DB_WAIT_S) -> T:
+    """``write()``, retried while the database is unavailable (backoff 0.5 s → 30 s)."""
+    t0, pause = time.monotonic(), 0.5
+    while True:
+        try:
+            return write()
+        except OperationalError as e:
+            if time.monotonic() - t0 > wait_s:
+                raise
+            log.warning(
+                "%s: database unavailable (%s); retrying in %.1f s", what, db_reason(e), pause
+            )
+            time.sleep(pause)
+            pause = min(30.0, pause * 2)
 
 
-def _replay_traversal(engine: Engine, agent, cols: dict[str, np.ndarray], t: dict) -> None:
-    i0, i1 = int(t["trace_start"]), int(t["trace_end"])
-    steps = i1 - i0
-    stranded = not t["arrived"] and _stranded(cols, i1)
-    # as the vehicle process does: the states before each step, then the final state (the
-    # row after the steps); a strand after two or more steps drops the clipped last step
-    if stranded and steps >= 2:
-        idx = np.arange(i0, i1)
-    elif t["arrived"] or steps >= 1:
-        idx = np.arange(i0, min(i1 + 1, len(cols["t"])))
-    else:
-        return
-    if len(idx) < 2:
-        return
-    edge = (int(t["from_node"]), int(t["to_node"]))
-    agent.sa0.update(edge, cols["v"][idx], cols["soc"][idx])
-    if not t["arrived"]:
-        return  # DM0 keeps only trajectories that reached the node
-    pos = engine.world.positions
-    frame = EdgeFrame(
-        (float(pos[edge[0], 0]), float(pos[edge[0], 1])),
-        (float(pos[edge[1], 0]), float(pos[edge[1], 1])),
+def _worker() -> tuple[str | None, bool]:
+    """The Dask worker we run on (its address) and whether it is closing (None, False
+    outside Dask: a direct call from a test or a benchmark)."""
+    try:
+        from distributed import get_worker
+        from distributed.core import Status
+
+        w = get_worker()
+    except (ImportError, ValueError):
+        return None, False
+    return w.address, w.status not in (Status.running, Status.paused)
+
+
+class _Lease(threading.Thread):
+    """Renews the run's lease every third of its length until stopped; sets ``lost`` when
+    the run is no longer held under this claim."""
+
+    def __init__(self, factory: sessionmaker[Session], run_id: int, claim: str, lease_s: float):
+        super().__init__(name=f"lease-run-{run_id}", daemon=True)
+        self.factory, self.run_id, self.claim, self.lease_s = factory, run_id, claim, lease_s
+        self.done, self.lost = threading.Event(), threading.Event()
+
+    def run(self) -> None:
+        while not self.done.wait(self.lease_s / 3):
+            try:
+                with self.factory.begin() as s:
+                    n = s.execute(_held(self.run_id, self.claim).values(**_renewal(self.lease_s)))
+                if not n.rowcount:
+                    self.lost.set()
+                    return
+            except OperationalError as e:  # the next renewal may get through in time
+                log.warning("run %s: lease not renewed (%s)", self.run_id, db_reason(e))
+
+
+def _held(run_id: int, claim: str) -> Any:
+    return update(RunRow).where(
+        RunRow.id == run_id, RunRow.claim == claim, RunRow.status == RunStatus.RUNNING.value
     )
-    states = np.column_stack([cols[k][idx] for k in ("z", "y", "theta", "v", "soc")])
-    inputs = np.column_stack([cols["a"][idx[:-1]], cols["delta"][idx[:-1]]])
-    ss = agent.dm0.safe_sets.setdefault(edge, SafeSet(agent.settings.ss_memory))
-    ss.length = frame.length
-    ss.add(StoredTrajectory(frame.to_edge(states), inputs))
 
 
-def _stranded(cols: dict[str, np.ndarray], row: int) -> bool:
-    return row < len(cols["soc"]) and float(cols["soc"][row]) <= 0.0
+def _renewal(lease_s: float) -> dict[str, Any]:
+    return {"lease_expires_at": utcnow() + timedelta(seconds=lease_s)}
 
 
-def _bounds_rows(engine: Engine, day: int) -> list[tuple[int, int, EdgeDayBounds]]:
-    return [
-        (rec.i, rec.j, rec.bounds[-1])
-        for rec in engine.edges.values()
-        if rec.bounds and rec.bounds[-1].day == day
-    ]
+def acquire(
+    factory: sessionmaker[Session],
+    run_id: int,
+    claim: str,
+    generation: int | None,
+    attempt: int | None,
+    lease_s: float,
+    attempts: int = ATTEMPTS,
+) -> bool:
+    """Take the run's lease for the task queued as (``generation``, ``attempt``); False if
+    the task has nothing to do (the run was cancelled, deleted, queued again, or is held).
 
-
-def _start_bounds(engine: Engine, day: int) -> list[tuple[int, int, EdgeDayBounds]]:
-    """m̂1 before the first day (day = first_day − 1) on every edge with history."""
-    m = engine.sa1.model()
-    return [(r.i, r.j, EdgeDayBounds.of_edge(day, m, r.i, r.j)) for r in engine.edges.values()]
-
-
-def _check_claim(s: Session, run_id: int, claim: str) -> RunRow:
-    run = s.get(RunRow, run_id)
-    if run is None or run.status != "running" or run.claim != claim:
-        raise Stop
-    return run
-
-
-def _own(s: Session, run_id: int, claim: str, **values: object) -> None:
-    """The first statement of every write: a guarded UPDATE, atomic with what follows.
-
-    It takes the write lock (SQLite) and proves the run is still ours in the same
-    transaction, so no day is written for a run a restart marked interrupted.
+    A run ``running`` under a live lease is waited for once: this task may be Dask's re-run
+    of one whose worker died, which takes the run over when the dead worker's lease expires;
+    a lease renewed meanwhile belongs to a live worker, and the task leaves the run to it.
     """
+    address, _ = _worker()
+    seen = None
+    while True:
+        with factory.begin() as s:
+            row = s.execute(
+                select(
+                    RunRow.status,
+                    RunRow.generation,
+                    RunRow.attempt,
+                    RunRow.claim,
+                    RunRow.lease_expires_at,
+                ).where(RunRow.id == run_id)
+            ).one_or_none()
+            if row is None or (generation is not None and row.generation != generation):
+                return False
+            held = {
+                "claim": claim,
+                "worker": address,
+                "worker_pid": os.getpid(),
+                "attempt": row.attempt + 1,
+                "day_started_at": utcnow(),
+                "error": None,
+                "finished_at": None,
+                **_renewal(lease_s),
+            }
+            mine = {"generation": row.generation, "attempt": row.attempt}
+            if row.status == RunStatus.QUEUED:
+                if attempt is not None and row.attempt != attempt:
+                    return False
+                held["started_at"] = utcnow()
+                if transition(s, run_id, "claim", where=mine, values=held):
+                    return True
+                continue  # claimed by another task meanwhile: look again
+            if row.status != RunStatus.RUNNING or (
+                attempt is not None and row.attempt not in (attempt, attempt + 1)
+            ):
+                return False
+            if lease_expired(row.lease_expires_at):
+                if row.attempt >= attempts:
+                    transition(
+                        s, run_id, "fail", claim=row.claim, expired=True, where=mine,
+                        values={"error": f"its worker was lost {row.attempt} times; "
+                                "POST .../resume"},
+                    )  # fmt: skip
+                    return False
+                if transition(s, run_id, "take_over", claim=row.claim, expired=True, where=mine,
+                              values=held):  # fmt: skip
+                    log.warning("run %s: took over from a lost worker", run_id)
+                    return True
+                continue
+            if seen is not None and row.lease_expires_at != seen:
+                return False  # renewed: a live worker holds it
+            seen = row.lease_expires_at
+            wait = (row.lease_expires_at - utcnow()).total_seconds() + 0.2
+        time.sleep(min(lease_s + 1.0, max(0.1, wait)))
+
+
+def execute_run(
+    run_id: int,
+    url: str | None = None,
+    generation: int | None = None,
+    attempt: int | None = None,
+    lease_s: float = LEASE_S,
+    busy_timeout_ms: int = 30_000,
+    attempts: int = ATTEMPTS,
+) -> str:
+    """Run (or resume) run ``run_id`` to its last day; returns what the task did.
+
+    The database is the worker's ``HIERCTL_DATABASE_URL`` if set (a worker on another
+    machine may reach it by another name), else ``url``.
+    """
+    url = os.environ.get("HIERCTL_DATABASE_URL") or url
+    if not url:
+        raise RuntimeError("no database: set HIERCTL_DATABASE_URL on the Dask workers")
+    db = make_engine(url, busy_timeout_ms)
+    factory = make_session_factory(db)
+    claim = str(uuid.uuid4())
+    try:
+        ours = _when_available(
+            lambda: acquire(factory, run_id, claim, generation, attempt, lease_s, attempts),
+            f"run {run_id}: claim",
+        )
+        if not ours:
+            return "skipped"
+        lease = _Lease(factory, run_id, claim, lease_s)
+        lease.start()
+        try:
+            return _execute(factory, run_id, claim, lease)
+        except Stop:
+            return "stopped"
+        except OperationalError as e:  # unavailable beyond DB_WAIT_S: the lease expires, and
+            # the supervisor resumes the run once the database is back (or interrupts it)
+            log.error("run %s: database unavailable (%s); left to expire", run_id, db_reason(e))
+            return "lost"
+        except Exception as e:
+            error = f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=8)}"
+            _when_available(
+                lambda: _finish(factory, run_id, claim, "fail", error=error),
+                f"run {run_id}: recording its failure",
+            )
+            return "failed"
+        finally:
+            lease.done.set()
+    finally:
+        db.dispose()
+
+
+def _finish(
+    factory: sessionmaker[Session], run_id: int, claim: str, action: str, **values: Any
+) -> bool:
+    with factory.begin() as s:
+        event = {"error": values["error"]} if values.get("error") and action == "fail" else {}
+        return transition(s, run_id, action, claim=claim, values=values, event=event)
+
+
+def _own(s: Session, run_id: int, claim: str, lease_s: float, **values: object) -> None:
+    """The first statement of every write: a guarded UPDATE that renews the lease, atomic
+    with what follows (on SQLite it takes the write lock): no day is written for a run that
+    is no longer ours."""
     n = s.execute(
-        update(RunRow)
-        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
-        .values(updated_at=utcnow(), **values)
+        _held(run_id, claim).values(updated_at=utcnow(), **_renewal(lease_s), **values)
     ).rowcount
     if not n:
         raise Stop
 
 
-def _finish(
-    factory: sessionmaker[Session], run_id: int, claim: str, status: str, error: str | None = None
-) -> None:
-    with factory.begin() as s:
-        n = s.execute(
-            update(RunRow)
-            .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
-            .values(status=status, error=error, finished_at=utcnow(), cancel_requested=False)
-        ).rowcount
-        if n:
-            data = {"status": status} if error is None else {"status": status, "error": error}
-            s.add(EventRow(run_id=run_id, kind="run_finished", day=None, data=data))
-
-
-class DatabaseUnavailable(Exception):
-    """The worker could not write to the database (e.g. SQLite locked beyond the busy timeout
-    by another process); the executor's watchdog settles the run (app/executor.py).
-
-    ``claim``: the run's claim when it was claimed (it is then ``running`` under that claim),
-    None when the claim itself failed (the run is still ``queued``)."""
-
-    def __init__(self, claim: str | None, reason: str) -> None:
-        super().__init__(claim, reason)  # the args rebuild it when the pool pickles it
-        self.claim, self.reason = claim, reason
-
-    def __str__(self) -> str:
-        return self.reason
-
-
-def execute_run(
-    run_id: int, url: str, busy_timeout_ms: int = 30_000, parent_pid: int | None = None
-) -> str:
-    """Run (or resume) run ``run_id`` to its last day; returns the final status.
-
-    Raises :class:`DatabaseUnavailable` when the database, not the run, failed: nothing of
-    the day in progress is stored (a day is one transaction), and the run resumes from its
-    last stored day."""
-    db = make_engine(url, busy_timeout_ms)
-    factory = make_session_factory(db)
-    claim = str(uuid.uuid4())
-    try:
-        try:
-            with factory.begin() as s:
-                n = s.execute(
-                    update(RunRow)
-                    .where(RunRow.id == run_id, RunRow.status == "queued")
-                    .values(
-                        status="running",
-                        claim=claim,
-                        worker_pid=os.getpid(),
-                        started_at=utcnow(),
-                        error=None,
-                        finished_at=None,
-                    )
-                ).rowcount
-        except OperationalError as e:
-            raise DatabaseUnavailable(None, db_reason(e)) from None
-        if not n:
-            return "skipped"  # cancelled or deleted while queued
-        try:
-            return _execute(factory, run_id, claim, parent_pid)
-        except Stop:
-            return "stopped"
-        except OperationalError as e:
-            raise DatabaseUnavailable(claim, db_reason(e)) from None
-        except Exception as e:
-            msg = f"{type(e).__name__}: {e}"
-            tb = traceback.format_exc(limit=8)
-            try:
-                _finish(factory, run_id, claim, "failed", f"{msg}\n{tb}")
-            except OperationalError as db_e:  # keep the run's own error in the message
-                raise DatabaseUnavailable(
-                    claim, f"{db_reason(db_e)}, while recording the run's failure: {msg}"
-                ) from None
-            return "failed"
-    finally:
-        db.dispose()
-
-
-def level0_history(s: Session, run: RunRow, cfg: RunConfig) -> list[TraceRow]:
-    """Traces Level 0 learned from, oldest first: the ``continue_from`` chain, then the run's.
-
-    Each source counts up to the day its continuation started from (a source extended later
-    does not leak into it). A source with another control step, or deleted, ends the chain:
-    Level 0 then starts from what is left (docs/service.md).
-    """
-    chain: list[list[TraceRow]] = [store.traces(s, run.id)]
-    child, src_id = run, run.continue_from_id
-    while src_id is not None:
-        src = s.get(RunRow, src_id)
-        if src is None or RunConfig.model_validate(src.config).level0.dt != cfg.level0.dt:
-            break
-        chain.append(store.traces(s, src.id, before_day=child.first_day))
-        child, src_id = src, src.continue_from_id
-    return [t for part in reversed(chain) for t in part]
-
-
-def _execute(
-    factory: sessionmaker[Session], run_id: int, claim: str, parent_pid: int | None
-) -> str:
+def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Lease) -> str:
     with factory() as s:
-        run = _check_claim(s, run_id, claim)
+        run = s.get(RunRow, run_id)
+        if run is None or run.claim != claim:
+            raise Stop
         cfg = RunConfig.model_validate(run.config)
         first, last, done = run.first_day, run.last_day, run.days_done
         engine = Engine(cfg)
         obs = store.observations(s, run_id)
         restore_history(engine, obs, level0_history(s, run, cfg))
-        stored_days = sorted(
-            {d for d in s.scalars(select(TraceRow.day).where(TraceRow.run_id == run_id))}
-        )
+        stored_days = sorted(set(s.scalars(select(TraceRow.day).where(TraceRow.run_id == run_id))))
     next_day = first + done
     if stored_days and stored_days[-1] != next_day - 1:
         raise RuntimeError(f"stored days {stored_days} do not end at day {next_day - 1}")
-    with factory.begin() as s:
-        _own(s, run_id, claim)
-        if done == 0 and engine.edges:
-            # A run stopped before its first day kept these rows: rewrite them, the history
-            # they come from is the same
-            s.execute(
-                delete(EdgeBoundRow).where(
-                    EdgeBoundRow.run_id == run_id, EdgeBoundRow.day == first - 1
+
+    def start() -> None:
+        with factory.begin() as s:
+            _own(s, run_id, claim, lease.lease_s)
+            if done == 0 and engine.edges:
+                # a run stopped before its first day kept these rows: rewrite them, the
+                # history they come from is the same
+                s.execute(
+                    delete(EdgeBoundRow).where(
+                        EdgeBoundRow.run_id == run_id, EdgeBoundRow.day == first - 1
+                    )
                 )
-            )
-            store.add_bounds(s, run_id, _start_bounds(engine, first - 1))
-        s.add(
-            EventRow(
-                run_id=run_id,
-                kind="run_started",
-                day=next_day,
-                data={"from_day": next_day, "to_day": last, "samples": len(obs)},
-            )
-        )
+                store.add_bounds(s, run_id, start_bounds(engine, first - 1))
+            data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
+            s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
+
+    _when_available(start, f"run {run_id}: start")
     for day in range(next_day, last + 1):
-        if parent_pid is not None and os.getppid() != parent_pid:
-            raise Stop  # the server that started us is gone; the restart marks the run
+        if lease.lost.is_set():
+            raise Stop
+        address, closing = _worker()
+        if closing:
+            error = f"its Dask worker {address} closed before day {day}; POST .../resume"
+            _finish(factory, run_id, claim, "interrupt", error=error)
+            return "interrupted"
         with factory() as s:
-            run = _check_claim(s, run_id, claim)
-            cancel = run.cancel_requested
+            cancel = s.scalar(
+                select(RunRow.cancel_requested).where(RunRow.id == run_id, RunRow.claim == claim)
+            )
+        if cancel is None:
+            raise Stop
         if cancel:
-            _finish(factory, run_id, claim, "cancelled")
+            _finish(factory, run_id, claim, "stop_cancelled")
             return "cancelled"
         t0 = time.perf_counter()
         result = engine.run_day(day)
         wall = time.perf_counter() - t0
-        with factory.begin() as s:  # the day's one transaction
-            _own(s, run_id, claim, days_done=day - first + 1)
-            store.store_day(
-                s, run_id, result, _bounds_rows(engine, day), wall, engine.sa1.settings.directed
-            )
-    _finish(factory, run_id, claim, "succeeded")
+
+        def store_day(day: int = day, result: Any = result, wall: float = wall) -> None:
+            with factory.begin() as s:  # the day's one transaction
+                _own(s, run_id, claim, lease.lease_s, days_done=day - first + 1,
+                     day_started_at=utcnow())  # fmt: skip
+                store.store_day(
+                    s, run_id, result, day_bounds(engine, day), wall, engine.sa1.settings.directed
+                )
+
+        _when_available(store_day, f"run {run_id}: day {day}")
+    _when_available(lambda: _finish(factory, run_id, claim, "succeed"), f"run {run_id}: end")
     return "succeeded"

@@ -1,7 +1,8 @@
 """Run lifecycle on the database: create, extend, resume, cancel, delete, recover.
 
-No simulation happens here: these functions only change rows; the executor is handed the
-ids of runs that became ``queued``. Bad input raises :class:`app.errors.InvalidInput`
+No simulation happens here: these functions only change rows, each status change one
+transition of the state machine (app/lifecycle.py); the supervisor hands the runs that
+became ``queued`` to the cluster (app/cluster.py). Bad input raises :class:`app.errors.InvalidInput`
 naming the field, unknown ids :class:`NotFound`, conflicting actions :class:`Conflict`.
 """
 
@@ -9,26 +10,17 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-from collections.abc import Iterable
 from typing import Any
 
 from pydantic import ValidationError
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import func, select
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from app.db.models import (
-    ACTIVE_STATUSES,
-    DB_INT_MAX,
-    EdgeObservationRow,
-    EventRow,
-    RunRow,
-    WorldRow,
-    utcnow,
-)
+from app.db.models import DB_INT_MAX, EdgeObservationRow, EventRow, RunRow, WorldRow
 from app.errors import Conflict, InvalidInput, NotFound
+from app.lifecycle import ACTIVE, RunStatus, request_cancel, transition
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings
 from sim.config import RunConfig, validation_message
@@ -39,7 +31,8 @@ _TOP_LEVEL = ("seed", "days", "p_e", "replan")
 
 
 def get_run(session: Session, run_id: int) -> RunRow:
-    run = session.get(RunRow, run_id)
+    """The run as stored now (re-read: a request that changed it reads what it committed)."""
+    run = session.get(RunRow, run_id, populate_existing=True)
     if run is None:
         raise NotFound(f"run {run_id} not found")
     return run
@@ -130,7 +123,9 @@ def _world_row(session: Session, cfg: RunConfig) -> WorldRow:
     dialect = session.get_bind().dialect.name
     if dialect in ("sqlite", "postgresql"):
         insert = sqlite_insert if dialect == "sqlite" else postgresql_insert
-        session.execute(insert(WorldRow).values(**values).on_conflict_do_nothing(["key"]))
+        session.execute(
+            insert(WorldRow).values(**values).on_conflict_do_nothing(index_elements=["key"])
+        )
         return session.scalars(select(WorldRow).where(WorldRow.key == key)).one()
     row = WorldRow(**values)
     session.add(row)
@@ -145,7 +140,7 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
         source = session.get(RunRow, req.continue_from)
         if source is None:
             raise InvalidInput(f"no run {req.continue_from}", "continue_from")
-        if source.status in ACTIVE_STATUSES:
+        if source.status in ACTIVE:
             raise Conflict(
                 f"run {source.id} is {source.status}; continue from it once it has stopped",
                 "continue_from",
@@ -230,15 +225,22 @@ def list_runs(
 
 
 def _requeue(session: Session, run: RunRow, action: str, **values: Any) -> None:
-    """queued again, guarded: only from a stopped status (atomic against a worker)."""
-    n = session.execute(
-        update(RunRow)
-        .where(RunRow.id == run.id, RunRow.status.not_in(ACTIVE_STATUSES))
-        .values(status="queued", cancel_requested=False, claim=None, error=None, **values)
-    ).rowcount
-    if not n:
-        raise Conflict(f"run {run.id} is {run.status}; {action} it once it has stopped")
-    session.add(EventRow(run_id=run.id, kind="queued", day=None, data={"action": action}))
+    """queued again (a new generation of tasks), guarded by the state machine."""
+    transition(
+        session,
+        run.id,
+        action,
+        values={
+            "cancel_requested": False,
+            "error": None,
+            "generation": RunRow.generation + 1,
+            "attempt": 0,
+            **values,
+        },
+        where={"last_day": run.last_day},  # an extension read before another one committed
+        event={"action": action},
+        strict=True,
+    )
 
 
 def extend_run(session: Session, run: RunRow, days: int, settings: Settings) -> None:
@@ -248,8 +250,6 @@ def extend_run(session: Session, run: RunRow, days: int, settings: Settings) -> 
             f"the run would have {total} days; at most {settings.max_days} on this server",
             "days",
         )
-    if run.status in ACTIVE_STATUSES:
-        raise Conflict(f"run {run.id} is {run.status}; extend it once it has stopped")
     # the stored config says how many days the run has, as a fresh run's does
     _requeue(
         session, run, "extend", last_day=run.last_day + days, config={**run.config, "days": total}
@@ -257,219 +257,16 @@ def extend_run(session: Session, run: RunRow, days: int, settings: Settings) -> 
 
 
 def resume_run(session: Session, run: RunRow) -> None:
-    if run.status in ACTIVE_STATUSES or run.status == "succeeded":
-        raise Conflict(
-            f"run {run.id} is {run.status}; only an interrupted, cancelled or failed run resumes"
-            + (" (extend a succeeded run)" if run.status == "succeeded" else "")
-        )
+    if run.status == RunStatus.SUCCEEDED:
+        raise Conflict(f"run {run.id} succeeded: extend it to run more days")
     _requeue(session, run, "resume")
 
 
 def cancel_run(session: Session, run: RunRow) -> None:
     """A queued run is cancelled at once; a running one at the end of its current day."""
-    n = session.execute(
-        update(RunRow)
-        .where(RunRow.id == run.id, RunRow.status == "queued")
-        .values(status="cancelled", finished_at=utcnow())
-    ).rowcount
-    if n:
-        session.add(
-            EventRow(run_id=run.id, kind="run_finished", day=None, data={"status": "cancelled"})
-        )
-        return
-    n = session.execute(
-        update(RunRow)
-        .where(RunRow.id == run.id, RunRow.status == "running")
-        .values(cancel_requested=True)
-    ).rowcount
-    if not n:
-        session.refresh(run)
-        raise Conflict(f"run {run.id} is {run.status}; nothing to cancel")
+    request_cancel(session, run.id)
 
 
-def delete_run(session: Session, run: RunRow) -> None:
-    if run.status in ACTIVE_STATUSES:
-        raise Conflict(f"run {run.id} is {run.status}; cancel it before deleting it")
-    # guarded like a requeue: a resume committed since the check keeps the run
-    n = session.execute(
-        delete(RunRow).where(RunRow.id == run.id, RunRow.status.not_in(ACTIVE_STATUSES))
-    ).rowcount
-    if not n:
-        session.refresh(run)
-        raise Conflict(f"run {run.id} is {run.status}; cancel it before deleting it")
-
-
-def interrupt_dead_workers(session: Session, run_ids: Iterable[int]) -> list[int]:
-    """Runs whose worker process died (a crash in a solver, the OOM killer) → interrupted.
-
-    Only for runs of this server's own pool (their pids are on this host). The update is
-    guarded by the claim, so a run that finished meanwhile is left alone.
-    """
-    ids = list(run_ids)
-    if not ids:
-        return []
-    rows = session.execute(
-        select(
-            RunRow.id, RunRow.claim, RunRow.worker_pid, RunRow.first_day, RunRow.days_done
-        ).where(RunRow.id.in_(ids), RunRow.status == "running")
-    ).all()
-    dead = []
-    for run_id, claim, pid, first, done in rows:
-        if pid is None or _alive(pid):
-            continue
-        n = session.execute(
-            update(RunRow)
-            .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
-            .values(
-                status="interrupted",
-                claim=None,
-                error=f"the worker process (pid {pid}) died during day {first + done}; "
-                "POST .../resume",
-            )
-        ).rowcount
-        if n:
-            session.add(
-                EventRow(
-                    run_id=run_id,
-                    kind="run_finished",
-                    day=None,
-                    data={"status": "interrupted", "reason": "worker died"},
-                )
-            )
-            dead.append(run_id)
-    return dead
-
-
-def run_statuses(session: Session, run_ids: Iterable[int]) -> dict[int, str]:
-    """Status of each run that exists."""
-    ids = list(run_ids)
-    if not ids:
-        return {}
-    rows = session.execute(select(RunRow.id, RunRow.status).where(RunRow.id.in_(ids)))
-    return {run_id: status for run_id, status in rows}
-
-
-def run_status(session: Session, run_id: int) -> str | None:
-    """The run's status, None if it does not exist."""
-    return session.scalar(select(RunRow.status).where(RunRow.id == run_id))
-
-
-def _settle_claimed(
-    session: Session, run_id: int, claim: str, status: str, error: str | None, event: dict
-) -> str | None:
-    """End a run still ``running`` under ``claim`` whose worker cannot finish it: ``status``
-    with ``error`` (``interrupted`` keeps no finish time: it resumes), or ``cancelled`` if a
-    cancel was requested. Guarded by the claim: a run claimed again since is left alone.
-    Returns the new status, None if nothing changed."""
-    ours = (RunRow.id == run_id, RunRow.claim == claim, RunRow.status == "running")
-    cancel = session.scalar(select(RunRow.cancel_requested).where(*ours))
-    if cancel is None:
-        return None
-    if cancel:
-        status, error, event = "cancelled", None, {}
-    n = session.execute(
-        update(RunRow)
-        .where(*ours)
-        .values(
-            status=status,
-            claim=None,
-            cancel_requested=False,
-            finished_at=None if status == "interrupted" else utcnow(),
-            error=error,
-        )
-    ).rowcount
-    if not n:
-        return None
-    session.add(
-        EventRow(run_id=run_id, kind="run_finished", day=None, data={"status": status, **event})
-    )
-    return status
-
-
-def settle_unrecorded(session: Session, run_id: int, claim: str, reason: str) -> str | None:
-    """A run whose worker could not write to the database → ``interrupted`` (resumable from
-    its last stored day), or ``cancelled`` if a cancel was requested."""
-    error = f"the worker could not write to the database ({reason}); POST .../resume"
-    return _settle_claimed(
-        session, run_id, claim, "interrupted", error, {"reason": "database write failed"}
-    )
-
-
-def running_days(
-    session: Session, run_ids: Iterable[int]
-) -> dict[int, tuple[str, int, int | None]]:
-    """(claim, the day in progress, worker pid) of each of ``run_ids`` that is ``running``."""
-    ids = list(run_ids)
-    if not ids:
-        return {}
-    rows = session.execute(
-        select(
-            RunRow.id, RunRow.claim, RunRow.first_day, RunRow.days_done, RunRow.worker_pid
-        ).where(RunRow.id.in_(ids), RunRow.status == "running")
-    )
-    return {run_id: (claim, first + done, pid) for run_id, claim, first, done, pid in rows}
-
-
-def fail_stalled(session: Session, run_id: int, claim: str, reason: str) -> str | None:
-    """A run whose day has taken longer than the day timeout (``reason`` says how long) →
-    ``failed`` (resumable), or ``cancelled`` if a cancel was requested: a hung worker never
-    reaches its between-days cancel check."""
-    error = f"{reason}; POST .../resume"
-    return _settle_claimed(session, run_id, claim, "failed", error, {"error": reason})
-
-
-def fail_unclaimed(session: Session, run_id: int, attempts: int, reason: str) -> bool:
-    """A queued run that could not be claimed ``attempts`` times → ``failed`` (resumable)."""
-    n = session.execute(
-        update(RunRow)
-        .where(RunRow.id == run_id, RunRow.status == "queued")
-        .values(
-            status="failed",
-            finished_at=utcnow(),
-            error=f"could not be claimed in {attempts} attempts: the database was unavailable "
-            f"({reason}); POST .../resume",
-        )
-    ).rowcount
-    if n:
-        session.add(
-            EventRow(run_id=run_id, kind="run_finished", day=None, data={"status": "failed"})
-        )
-    return bool(n)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def mark_interrupted(session: Session, only: Iterable[int] | None = None) -> list[int]:
-    """Active runs whose worker is gone become ``interrupted`` (resumable).
-
-    On start: every queued or running run (a dead server left them); on shutdown: ``only``
-    the runs this server handed to its pool.
-    """
-    stmt = select(RunRow.id).where(RunRow.status.in_(ACTIVE_STATUSES))
-    if only is not None:
-        stmt = stmt.where(RunRow.id.in_(list(only)))
-    ids = list(session.scalars(stmt))
-    if ids:
-        session.execute(
-            update(RunRow)
-            .where(RunRow.id.in_(ids))
-            .values(
-                status="interrupted",
-                claim=None,
-                cancel_requested=False,
-                error="the server stopped before the run finished; POST .../resume",
-            )
-        )
-        session.add_all(
-            EventRow(run_id=i, kind="run_finished", day=None, data={"status": "interrupted"})
-            for i in ids
-        )
-    return ids
+def delete_run(session: Session, run_id: int) -> None:
+    """The run and its history; refused (409) while it is queued or running."""
+    transition(session, run_id, "delete", strict=True)

@@ -22,8 +22,22 @@ class Settings(BaseSettings):
     database_url: str | None = Field(
         None, description="Any SQLAlchemy URL; default: sqlite:///<data_dir>/hierctl.db."
     )
+    scheduler: str | None = Field(
+        None,
+        description="Address of a Dask scheduler (tcp://HOST:8786) that executes the runs; "
+        "default: an embedded LocalCluster of run_workers processes.",
+    )
     run_workers: int = Field(
-        2, ge=1, le=64, description="Worker processes that execute runs (the embedded pool)."
+        2, ge=1, le=64, description="Worker processes of the embedded cluster (one thread each)."
+    )
+    lease_s: float = Field(
+        30.0,
+        gt=0,
+        description="A run's lease: renewed by its worker every third of this; a lease not "
+        "renewed for this long has expired and the run resumes on another worker [s].",
+    )
+    run_attempts: int = Field(
+        3, ge=1, description="Workers a run may lose per start before it fails (resumable)."
     )
     run_worker_nice: int = Field(
         0,
@@ -36,7 +50,7 @@ class Settings(BaseSettings):
         1800.0,
         ge=0,
         description="A run whose day has not been stored this long after it began is failed "
-        "(resumable) and its worker killed: a hung solver or worker [s]; 0: no limit.",
+        "(resumable) and its worker restarted: a hung solver or worker [s]; 0: no limit.",
     )
     sqlite_busy_timeout_ms: int = Field(
         30_000, ge=0, description="How long a SQLite writer waits for the lock [ms]."
@@ -49,18 +63,19 @@ class Settings(BaseSettings):
     )
     startup_tasks: bool = Field(
         True,
-        description="Upgrade the database and mark runs left active as interrupted on start "
-        "(hierctl serve does it once itself when it starts several server processes).",
+        description="Upgrade the database on start (hierctl serve does it once itself when it "
+        "starts several server processes).",
     )
     page_size_max: int = Field(500, ge=1, description="Largest page of GET /runs.")
     events_poll_s: float = Field(
         0.25, gt=0, description="How often the event stream looks for new events [s]."
     )
 
-    @field_validator("database_url")
+    @field_validator("database_url", "scheduler")
     @classmethod
     def _unset_if_empty(cls, v: str | None) -> str | None:
-        """``HIERCTL_DATABASE_URL=`` (empty) means unset, everywhere it is read."""
+        """``HIERCTL_DATABASE_URL=`` (empty) means unset, everywhere it is read (and so for
+        ``HIERCTL_SCHEDULER``)."""
         return v or None
 
     def url(self) -> str:

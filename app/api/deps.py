@@ -1,4 +1,4 @@
-"""FastAPI dependencies: the one database session per request, settings, executor."""
+"""FastAPI dependencies: the one database session per request, settings, the run supervisor."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from typing import Annotated
 from fastapi import Path, Request
 from sqlalchemy.orm import Session
 
+from app.cluster import Supervisor
 from app.db.models import DB_INT_MAX
-from app.executor import RunExecutor
 from app.settings import Settings
 
 # Ids and indices in paths: ≥ 0 and within what the database can hold (a larger one cannot
@@ -27,5 +27,5 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_executor(request: Request) -> RunExecutor:
-    return request.app.state.executor
+def get_supervisor(request: Request) -> Supervisor:
+    return request.app.state.supervisor

@@ -1,4 +1,4 @@
-"""`hierctl serve`: the REST service (uvicorn) with its embedded run workers."""
+"""`hierctl serve`: the REST service (uvicorn); runs execute on Dask (embedded or a cluster)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,14 @@ def serve(
     port: Annotated[int, typer.Option(min=0, max=65535, help="TCP port (0: any free one).")] = 8000,
     workers: Annotated[int, typer.Option(min=1, help="Server (uvicorn) processes.")] = 1,
     run_workers: Annotated[
-        int | None, typer.Option(min=1, help="Worker processes executing runs, per server.")
+        int | None, typer.Option(min=1, help="Processes of the embedded Dask cluster.")
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="A Dask scheduler (tcp://HOST:8786) to run on instead of an embedded "
+            "cluster; its workers need HIERCTL_DATABASE_URL."
+        ),
     ] = None,
     database_url: Annotated[
         str | None, typer.Option(help="SQLAlchemy URL (default: SQLite in --data-dir).")
@@ -32,7 +39,12 @@ def serve(
 ) -> None:
     """Start the API (OpenAPI at /docs); the database is upgraded first."""
     # the options become HIERCTL_* variables so that every server process reads the same
-    given = {"database_url": database_url, "data_dir": data_dir, "run_workers": run_workers}
+    given = {
+        "database_url": database_url,
+        "data_dir": data_dir,
+        "run_workers": run_workers,
+        "scheduler": scheduler,
+    }
     for field, value in given.items():
         if value is not None:
             os.environ[f"HIERCTL_{field.upper()}"] = str(value)
@@ -51,29 +63,45 @@ def serve(
         finally:
             db.dispose()
         if workers > 1:
-            # upgrade and recover once, here, not in each server process (they would mark
-            # each other's fresh runs interrupted)
+            # upgrade once, here, not in each server process at the same time
             from app.db.migrate import upgrade
-            from app.db.session import make_session_factory
-            from app.runs import mark_interrupted
 
             upgrade(url)
-            db = make_engine(url, settings.sqlite_busy_timeout_ms)
-            with make_session_factory(db).begin() as s:
-                mark_interrupted(s)
-            db.dispose()
             os.environ["HIERCTL_STARTUP_TASKS"] = "0"
+    if settings.scheduler:
+        _check_scheduler(settings.scheduler, "--scheduler" if scheduler else "HIERCTL_SCHEDULER")
+    cluster = None
+    if workers > 1 and not settings.scheduler:
+        # one embedded cluster for all server processes: each would start its own otherwise
+        from app.cluster import embedded_cluster
+
+        cluster = embedded_cluster(settings.run_workers)
+        os.environ["HIERCTL_SCHEDULER"] = cluster.scheduler_address
     import uvicorn
 
     typer.echo(f"hierctl: http://{host}:{port}/docs  database {_safe(url)}", err=True)
-    uvicorn.run(
-        "app.main:create_app",
-        factory=True,
-        host=host,
-        port=port,
-        workers=workers,
-        log_level=log_level,
-    )
+    try:
+        uvicorn.run(
+            "app.main:create_app",
+            factory=True,
+            host=host,
+            port=port,
+            workers=workers,
+            log_level=log_level,
+        )
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _check_scheduler(address: str, option: str) -> None:
+    """A scheduler that cannot be reached is a usage error now, not a server without workers."""
+    from distributed import Client
+
+    try:
+        Client(address, timeout="10s").close()
+    except (OSError, TimeoutError, ValueError) as e:
+        raise checks.bad(option, f"cannot reach the Dask scheduler at {address}: {e}") from None
 
 
 def _safe(url: str) -> str:

@@ -23,8 +23,9 @@ from starlette.concurrency import run_in_threadpool
 
 from app import runs as ops
 from app.api.deps import PathInt, get_settings
-from app.db.models import ACTIVE_STATUSES, DB_INT_MAX, EventRow, RunRow
+from app.db.models import DB_INT_MAX, EventRow, RunRow
 from app.errors import InvalidInput
+from app.lifecycle import ACTIVE
 from app.settings import Settings
 
 router = APIRouter(prefix="/runs", tags=["events"])
@@ -117,7 +118,7 @@ async def events(
                 last = e.id
             if len(rows) == 1000:
                 continue
-            if not follow or status not in ACTIVE_STATUSES:
+            if not follow or status not in ACTIVE:
                 return
             if await request.is_disconnected():
                 return

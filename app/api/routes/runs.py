@@ -8,9 +8,9 @@ from fastapi import APIRouter, Depends, Query, Response
 from sqlalchemy.orm import Session
 
 from app import runs as ops
-from app.api.deps import PathInt, get_db, get_executor, get_settings
+from app.api.deps import PathInt, get_db, get_settings, get_supervisor
+from app.cluster import Supervisor
 from app.db.models import DB_INT_MAX
-from app.executor import RunExecutor
 from app.schemas.runs import RunCreate, RunExtend, RunOut, RunPage, RunStatus
 from app.settings import Settings
 
@@ -18,7 +18,7 @@ router = APIRouter(prefix="/runs", tags=["runs"])
 
 Db = Annotated[Session, Depends(get_db)]
 Cfg = Annotated[Settings, Depends(get_settings)]
-Pool = Annotated[RunExecutor, Depends(get_executor)]
+Pool = Annotated[Supervisor, Depends(get_supervisor)]
 
 
 def _accepted(response: Response, run_id: int) -> None:
@@ -30,7 +30,7 @@ def create_run(body: RunCreate, response: Response, db: Db, settings: Cfg, pool:
     """Store the run (queued) and hand it to a worker; poll ``Location`` for its progress."""
     run = ops.create_run(db, body, settings)
     db.commit()
-    pool.submit(run.id)
+    pool.submit_queued(run.id)
     _accepted(response, run.id)
     return ops.run_out(run)
 
@@ -59,8 +59,7 @@ def cancel_run(run_id: PathInt, db: Db) -> RunOut:
     run = ops.get_run(db, run_id)
     ops.cancel_run(db, run)
     db.commit()
-    db.refresh(run)
-    return ops.run_out(run)
+    return ops.run_out(ops.get_run(db, run_id))
 
 
 @router.post("/{run_id}/extend", status_code=202, response_model=RunOut, summary="Add days")
@@ -71,10 +70,9 @@ def extend_run(
     run = ops.get_run(db, run_id)
     ops.extend_run(db, run, body.days, settings)
     db.commit()
-    pool.submit(run.id)
-    db.refresh(run)
-    _accepted(response, run.id)
-    return ops.run_out(run)
+    pool.submit_queued(run_id)
+    _accepted(response, run_id)
+    return ops.run_out(ops.get_run(db, run_id))
 
 
 @router.post("/{run_id}/resume", status_code=202, response_model=RunOut, summary="Resume a run")
@@ -83,14 +81,13 @@ def resume_run(run_id: PathInt, response: Response, db: Db, pool: Pool) -> RunOu
     run = ops.get_run(db, run_id)
     ops.resume_run(db, run)
     db.commit()
-    pool.submit(run.id)
-    db.refresh(run)
-    _accepted(response, run.id)
-    return ops.run_out(run)
+    pool.submit_queued(run_id)
+    _accepted(response, run_id)
+    return ops.run_out(ops.get_run(db, run_id))
 
 
 @router.delete("/{run_id}", status_code=204, summary="Delete a run and its history")
 def delete_run(run_id: PathInt, db: Db) -> Response:
-    ops.delete_run(db, ops.get_run(db, run_id))
+    ops.delete_run(db, run_id)
     db.commit()
     return Response(status_code=204)
