@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     DateTime,
     Float,
@@ -22,8 +23,10 @@ from sqlalchemy import (
     LargeBinary,
     String,
     Text,
+    TypeDecorator,
     UniqueConstraint,
 )
+from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled", "interrupted")
@@ -31,13 +34,52 @@ ACTIVE_STATUSES = ("queued", "running")
 DB_INT_MAX = 2**63 - 1  # the largest INTEGER SQLite (and BIGINT) holds: ids, seeds, days
 
 
+# Ids, seeds, days, vehicles and nodes are 64-bit, as SQLite's integers are: the API accepts
+# them up to 2^63 − 1 and PostgreSQL's INTEGER (and SERIAL ids) end at 2^31 − 1, where a
+# lookup of a larger id failed instead of giving 404. SQLite keeps INTEGER: only "INTEGER
+# PRIMARY KEY" is its rowid, the id the database hands out. (worker_pid, generation and
+# attempt stay Integer: pids and claim counts.)
+BigInt = BigInteger().with_variant(Integer(), "sqlite")
+
+
 def utcnow() -> datetime:
-    """Naive UTC (SQLite keeps no time zone; every timestamp of the service is UTC)."""
-    return datetime.now(UTC).replace(tzinfo=None)
+    """Now, aware, in UTC: the only clock the service stores (:class:`UTCDateTime`)."""
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """A UTC instant: binds aware datetimes, always gives back aware UTC datetimes.
+
+    PostgreSQL stores ``TIMESTAMP WITH TIME ZONE``; SQLite, which has no time zones, keeps
+    the naive UTC text it always held (``2026-01-01 00:00:00.000000``), so existing files
+    stay valid. A naive datetime is refused (``ValueError``): whether it meant UTC or local
+    time cannot be known, and guessing would shift stored instants silently.
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None or value.utcoffset() is None:
+            raise ValueError(f"naive datetime {value!r}: give an aware one (app.db.models.utcnow)")
+        value = value.astimezone(UTC)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
 class Base(DeclarativeBase):
-    type_annotation_map: ClassVar = {dict[str, Any]: JSON, list[Any]: JSON}
+    type_annotation_map: ClassVar = {
+        dict[str, Any]: JSON,
+        list[Any]: JSON,
+        int: BigInt,
+        datetime: UTCDateTime,
+    }
 
 
 class WorldRow(Base):
@@ -48,12 +90,12 @@ class WorldRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     key: Mapped[str] = mapped_column(String(64))  # sha256 of (config, seed)
-    seed: Mapped[int] = mapped_column(Integer)
+    seed: Mapped[int] = mapped_column(BigInt)
     config: Mapped[dict[str, Any]] = mapped_column(JSON)
-    n_nodes: Mapped[int] = mapped_column(Integer)
+    n_nodes: Mapped[int] = mapped_column(BigInt)
     positions: Mapped[list[Any]] = mapped_column(JSON)
     kinds: Mapped[list[Any]] = mapped_column(JSON)
-    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 class RunRow(Base):
@@ -67,13 +109,13 @@ class RunRow(Base):
     world_id: Mapped[int] = mapped_column(ForeignKey("worlds.id"))
     status: Mapped[str] = mapped_column(String(16), default="queued")
     preset: Mapped[str] = mapped_column(String(64))
-    seed: Mapped[int] = mapped_column(Integer)
+    seed: Mapped[int] = mapped_column(BigInt)
     p_e: Mapped[float] = mapped_column(Float)
     replan: Mapped[str] = mapped_column(String(32))
     config: Mapped[dict[str, Any]] = mapped_column(JSON)  # the full RunConfig
-    first_day: Mapped[int] = mapped_column(Integer, default=1)
-    last_day: Mapped[int] = mapped_column(Integer)  # the day the run runs to (inclusive)
-    days_done: Mapped[int] = mapped_column(Integer, default=0)
+    first_day: Mapped[int] = mapped_column(BigInt, default=1)
+    last_day: Mapped[int] = mapped_column(BigInt)  # the day the run runs to (inclusive)
+    days_done: Mapped[int] = mapped_column(BigInt, default=0)
     continue_from_id: Mapped[int | None] = mapped_column(
         ForeignKey("runs.id", ondelete="SET NULL"), nullable=True
     )
@@ -82,11 +124,18 @@ class RunRow(Base):
     # behind by a dead server finds it changed and stops without writing
     claim: Mapped[str | None] = mapped_column(String(36), nullable=True)
     worker_pid: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    # the run's lease, renewed by the worker executing it (migration 0004)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    day_started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    worker: Mapped[str | None] = mapped_column(String(255), nullable=True)  # its Dask address
+    # bumped each time the run is queued; attempt: claims of the run in this generation
+    generation: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    attempt: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
-    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
-    started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
-    finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
-    updated_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow, onupdate=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
 
     world: Mapped[WorldRow] = relationship()
 
@@ -99,19 +148,19 @@ class DayRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    customers_planned: Mapped[int] = mapped_column(Integer)
-    customers_served: Mapped[int] = mapped_column(Integer)
-    failures: Mapped[int] = mapped_column(Integer)
-    stranded: Mapped[int] = mapped_column(Integer)
-    replans: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    customers_planned: Mapped[int] = mapped_column(BigInt)
+    customers_served: Mapped[int] = mapped_column(BigInt)
+    failures: Mapped[int] = mapped_column(BigInt)
+    stranded: Mapped[int] = mapped_column(BigInt)
+    replans: Mapped[int] = mapped_column(BigInt)
     min_soc_planned: Mapped[float | None] = mapped_column(Float, nullable=True)
     min_soc_actual: Mapped[float | None] = mapped_column(Float, nullable=True)
     unserved: Mapped[list[Any]] = mapped_column(JSON)
     unservable: Mapped[list[Any]] = mapped_column(JSON)
     planning_s: Mapped[float] = mapped_column(Float)
     wall_s: Mapped[float] = mapped_column(Float)
-    finished_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    finished_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 class VehicleDayRow(Base):
@@ -122,10 +171,10 @@ class VehicleDayRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    vehicle: Mapped[int] = mapped_column(Integer)
-    customers_planned: Mapped[int] = mapped_column(Integer)
-    customers_served: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    vehicle: Mapped[int] = mapped_column(BigInt)
+    customers_planned: Mapped[int] = mapped_column(BigInt)
+    customers_served: Mapped[int] = mapped_column(BigInt)
     min_soc_planned: Mapped[float | None] = mapped_column(Float, nullable=True)
     min_soc_actual: Mapped[float | None] = mapped_column(Float, nullable=True)
     stranded: Mapped[bool] = mapped_column(Boolean)
@@ -145,9 +194,9 @@ class PlanRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    vehicle: Mapped[int] = mapped_column(Integer)
-    seq: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    vehicle: Mapped[int] = mapped_column(BigInt)
+    seq: Mapped[int] = mapped_column(BigInt)
     time: Mapped[float] = mapped_column(Float)
     cause: Mapped[str] = mapped_column(Text)
     feasible: Mapped[bool] = mapped_column(Boolean)
@@ -165,8 +214,8 @@ class PlanStopRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     plan_id: Mapped[int] = mapped_column(ForeignKey("plans.id", ondelete="CASCADE"), index=True)
-    seq: Mapped[int] = mapped_column(Integer)
-    node: Mapped[int] = mapped_column(Integer)
+    seq: Mapped[int] = mapped_column(BigInt)
+    node: Mapped[int] = mapped_column(BigInt)
     soc_ref: Mapped[float] = mapped_column(Float)
     k_ref: Mapped[float] = mapped_column(Float)
     charge_time: Mapped[float] = mapped_column(Float)
@@ -180,9 +229,9 @@ class TraceRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    vehicle: Mapped[int] = mapped_column(Integer)
-    n_steps: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    vehicle: Mapped[int] = mapped_column(BigInt)
+    n_steps: Mapped[int] = mapped_column(BigInt)
     data: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     traversals: Mapped[list[Any]] = mapped_column(JSON)
 
@@ -195,17 +244,17 @@ class EdgeObservationRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    vehicle: Mapped[int] = mapped_column(Integer)
-    i: Mapped[int] = mapped_column(Integer)  # undirected key: i < j
-    j: Mapped[int] = mapped_column(Integer)
-    from_node: Mapped[int] = mapped_column(Integer)
-    to_node: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    vehicle: Mapped[int] = mapped_column(BigInt)
+    i: Mapped[int] = mapped_column(BigInt)  # undirected key: i < j
+    j: Mapped[int] = mapped_column(BigInt)
+    from_node: Mapped[int] = mapped_column(BigInt)
+    to_node: Mapped[int] = mapped_column(BigInt)
     time: Mapped[float] = mapped_column(Float)
     energy: Mapped[float] = mapped_column(Float)
     arrival_time: Mapped[float] = mapped_column(Float)
     inherited: Mapped[bool] = mapped_column(Boolean, default=False)
-    source_run_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    source_run_id: Mapped[int | None] = mapped_column(BigInt, nullable=True)
 
 
 class EdgeBoundRow(Base):
@@ -219,10 +268,10 @@ class EdgeBoundRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    day: Mapped[int] = mapped_column(Integer)
-    i: Mapped[int] = mapped_column(Integer)
-    j: Mapped[int] = mapped_column(Integer)
-    count: Mapped[int] = mapped_column(Integer)
+    day: Mapped[int] = mapped_column(BigInt)
+    i: Mapped[int] = mapped_column(BigInt)
+    j: Mapped[int] = mapped_column(BigInt)
+    count: Mapped[int] = mapped_column(BigInt)
     time_lo: Mapped[float] = mapped_column(Float)
     time_hi: Mapped[float] = mapped_column(Float)
     energy_lo: Mapped[float] = mapped_column(Float)
@@ -238,6 +287,6 @@ class EventRow(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
     kind: Mapped[str] = mapped_column(String(32))
-    day: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    day: Mapped[int | None] = mapped_column(BigInt, nullable=True)
     data: Mapped[dict[str, Any]] = mapped_column(JSON)
-    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

@@ -2,12 +2,28 @@
 
 from __future__ import annotations
 
-from datetime import datetime
-from typing import Any, Literal
+from datetime import UTC, datetime
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, PlainSerializer, WithJsonSchema
 
 from app.db.models import DB_INT_MAX
+
+
+def _iso_utc(t: datetime) -> str:
+    """ISO 8601 with the offset written out, ``+00:00`` (pydantic writes ``Z``), as the event
+    stream's ``created_at`` has it."""
+    return t.astimezone(UTC).isoformat()
+
+
+# A stored instant (app.db.models.UTCDateTime gives aware UTC); a naive one is an error
+
+
+UTCTimestamp = Annotated[
+    AwareDatetime,
+    PlainSerializer(_iso_utc, return_type=str, when_used="json"),
+    WithJsonSchema({"type": "string", "format": "date-time"}),
+]
 
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
@@ -69,9 +85,9 @@ class RunOut(BaseModel):
     cancel_requested: bool
     error: str | None
     config: dict[str, Any]
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: UTCTimestamp
+    started_at: UTCTimestamp | None
+    finished_at: UTCTimestamp | None
 
 
 class RunPage(BaseModel):

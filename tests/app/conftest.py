@@ -1,4 +1,4 @@
-"""A real uvicorn process (``hierctl serve``) on a free port and a real SQLite file."""
+"""A real uvicorn process (``hierctl serve``) on a free port, on SQLite or PostgreSQL."""
 
 from __future__ import annotations
 
@@ -13,6 +13,12 @@ from pathlib import Path
 
 import httpx
 import pytest
+from sqlalchemy import create_engine, text
+from sqlalchemy.pool import NullPool
+
+from tests.db_backends import BACKENDS, db_url, fresh_database, module_db_url
+
+__all__ = ["db_url", "module_db_url"]  # fixtures for every test module under tests/app
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,7 +30,11 @@ def free_port() -> int:
 
 
 class Server:
-    """``hierctl serve`` in a subprocess; ``stop`` ends it with SIGTERM (or SIGKILL: a crash)."""
+    """``hierctl serve`` in a subprocess; ``stop`` ends it with SIGTERM (or SIGKILL: a crash).
+
+    ``database_url``: ``--database-url`` (default: the SQLite file in ``data_dir``);
+    ``extra_args`` are appended to the command line (e.g. ``--scheduler``).
+    """
 
     def __init__(
         self,
@@ -32,13 +42,32 @@ class Server:
         run_workers: int = 2,
         env: dict[str, str] | None = None,
         new_session: bool = False,
+        database_url: str | None = None,
+        extra_args: list[str] | None = None,
     ) -> None:
         self.data_dir = data_dir
         self.run_workers = run_workers
         self.extra_env = env or {}
         self.new_session = new_session  # its own process group: signal it with os.killpg
+        self.database_url = database_url
+        self.extra_args = list(extra_args or [])
         self.proc: subprocess.Popen | None = None
         self.port = 0
+
+    @property
+    def db_url(self) -> str:
+        """The URL of the server's database, whichever the backend."""
+        return self.database_url or f"sqlite:///{self.data_dir / 'hierctl.db'}"
+
+    def query(self, sql: str, **params: object) -> list[tuple]:
+        """Rows of ``sql`` (``:name`` parameters) read from the server's database directly,
+        on a connection of its own: what is stored, whatever the API says."""
+        engine = create_engine(self.db_url, poolclass=NullPool)
+        try:
+            with engine.connect() as conn:
+                return [tuple(r) for r in conn.execute(text(sql), params)]
+        finally:
+            engine.dispose()
 
     @property
     def url(self) -> str:
@@ -61,6 +90,8 @@ class Server:
             str(self.run_workers),
             "--log-level",
             "warning",
+            *(["--database-url", self.database_url] if self.database_url else []),
+            *self.extra_args,
         ]
         log = open(self.data_dir / f"server-{self.port}.log", "w")  # noqa: SIM115
         self.proc = subprocess.Popen(
@@ -92,11 +123,29 @@ class Server:
         return httpx.Client(base_url=f"{self.url}/api/v1", timeout=30.0)
 
 
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """Every test on ``server`` runs once per backend (ids ``sqlite``, ``postgresql``); a
+    module may narrow that with ``SERVER_BACKENDS = ["sqlite"]``."""
+    if "server" in metafunc.fixturenames:
+        backends = getattr(metafunc.module, "SERVER_BACKENDS", BACKENDS)
+        metafunc.parametrize("server", backends, indirect=True, scope="module")
+
+
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    srv = Server(tmp_path_factory.mktemp("hierctl-data")).start()
-    yield srv
-    srv.stop()
+def server(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Server]:
+    """One server per module and backend: SQLite in its data dir, or a fresh PostgreSQL
+    database (skipped without one, see tests/db_backends.py)."""
+    backend = getattr(request, "param", "sqlite")
+    data_dir = tmp_path_factory.mktemp("hierctl-data")
+    with fresh_database(backend, data_dir) as url:
+        srv = Server(data_dir, database_url=None if backend == "sqlite" else url)
+        srv.start()
+        try:
+            yield srv
+        finally:
+            srv.stop()
 
 
 def wait_for(client: httpx.Client, run_id: int, pred, timeout: float = 300.0) -> dict:

@@ -1,32 +1,58 @@
-"""The history written for a real engine day restores the learning state exactly."""
+"""The history written for a real engine day restores the learning state exactly, on SQLite
+and on PostgreSQL; timestamps are aware UTC instants on both."""
 
 from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta, timezone
 
 import numpy as np
 import pytest
 from sqlalchemy import func, select
+from sqlalchemy.exc import StatementError
 
 from app.db import store
 from app.db.migrate import upgrade
-from app.db.models import DayRow, EdgeObservationRow, PlanRow, RunRow, TraceRow, WorldRow
+from app.db.models import (
+    DB_INT_MAX,
+    DayRow,
+    EdgeObservationRow,
+    EventRow,
+    PlanRow,
+    RunRow,
+    TraceRow,
+    WorldRow,
+    utcnow,
+)
 from app.db.session import make_engine, make_session_factory
-from app.runner import _bounds_rows, restore_history
+from app.history import day_bounds, restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
+from tests.db_backends import BACKENDS, fresh_database
 
 SMALL = {"n_customers": 4, "n_chargers": 1, "grid_size": 100.0, "time_limit": 300.0}
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["undirected", "directed"])
+@pytest.fixture(
+    scope="module",
+    params=[(b, d) for b in BACKENDS for d in (False, True)],
+    ids=lambda p: f"{p[0]}-{'directed' if p[1] else 'undirected'}",
+)
 def stored(tmp_path_factory, request):
     """Two real engine days, each written in one transaction (SA1 edges undirected, then
-    directed: R_ij and R_ji learned apart, stored apart)."""
-    url = f"sqlite:///{tmp_path_factory.mktemp('store') / 'h.db'}"
-    upgrade(url)
-    factory = make_session_factory(make_engine(url))
-    cfg = RunConfig(
-        days=2, seed=1, world=SMALL, focus_edge=(0, 1), level1={"directed": request.param}
-    )
+    directed: R_ij and R_ji learned apart, stored apart), in a database of their own."""
+    backend, directed = request.param
+    with fresh_database(backend, tmp_path_factory.mktemp("store")) as url:
+        upgrade(url)
+        db = make_engine(url)
+        try:
+            yield _two_days(make_session_factory(db), directed)
+        finally:
+            db.dispose()
+
+
+def _two_days(factory, directed: bool):
+    """(factory, run id, engine) after two engine days stored one transaction each."""
+    cfg = RunConfig(days=2, seed=1, world=SMALL, focus_edge=(0, 1), level1={"directed": directed})
     with factory.begin() as s:
         w = WorldRow(key="k", seed=1, config={}, n_nodes=6, positions=[], kinds=[])
         s.add(w)
@@ -48,7 +74,7 @@ def stored(tmp_path_factory, request):
     for day in (1, 2):
         res = engine.run_day(day)
         with factory.begin() as s:
-            store.store_day(s, run_id, res, _bounds_rows(engine, day), 0.0, request.param)
+            store.store_day(s, run_id, res, day_bounds(engine, day), 0.0, directed)
     return factory, run_id, engine
 
 
@@ -124,3 +150,67 @@ def test_observations_of_a_run_go_with_it(stored) -> None:
     with factory() as s:
         assert s.scalar(select(func.count()).select_from(EdgeObservationRow)) == 0
         assert s.scalar(select(func.count()).select_from(TraceRow)) == 0
+
+
+@pytest.fixture
+def migrated(db_url):
+    """A session factory on an upgraded, empty database of each backend."""
+    upgrade(db_url)
+    db = make_engine(db_url)
+    yield make_session_factory(db)
+    db.dispose()
+
+
+def test_a_created_run_is_stored_with_aware_utc_timestamps(migrated) -> None:
+    """POST /runs' path below the API: the world row (an upsert on its key: PostgreSQL's
+    ON CONFLICT needed index_elements) and the run; what comes back is aware UTC."""
+    from app.runs import create_run, run_out
+    from app.schemas.runs import RunCreate
+    from app.settings import Settings
+
+    before = utcnow()
+    with migrated.begin() as s:
+        ids = [create_run(s, RunCreate(preset="small", days=1), Settings()).id for _ in range(2)]
+        big = create_run(s, RunCreate(preset="small", days=1, seed=DB_INT_MAX), Settings())
+    with migrated() as s:
+        runs = [s.get(RunRow, i) for i in ids]
+        assert runs[0].world_id == runs[1].world_id  # the second found the first's world
+        assert s.get(RunRow, big.id).seed == DB_INT_MAX  # BIGINT on PostgreSQL
+        for run in runs:
+            assert run.status == "queued" and run.generation == 0 and run.attempt == 0
+            assert run.created_at.tzinfo is UTC and before <= run.created_at <= utcnow()
+            assert run.updated_at.tzinfo is UTC and run.started_at is None
+        world = s.get(WorldRow, runs[0].world_id)
+        assert world.created_at.tzinfo is UTC
+        body = run_out(runs[0]).model_dump_json()
+    assert f'"created_at":"{runs[0].created_at.isoformat()}"' in body
+    assert runs[0].created_at.isoformat().endswith("+00:00")
+
+
+def test_timestamps_are_instants_whatever_the_offset_given(migrated) -> None:
+    """An aware time in another zone is stored as its UTC instant; the lease columns of the
+    executor are aware too; a naive datetime is refused (UTC or local time is unknowable)."""
+    from app.runs import create_run
+    from app.schemas.runs import RunCreate
+    from app.settings import Settings
+
+    t = datetime(2026, 3, 1, 14, 30, 0, 123456, tzinfo=timezone(timedelta(hours=2)))
+    with migrated.begin() as s:
+        run = create_run(s, RunCreate(preset="small", days=1), Settings())
+        run.started_at = t
+        run.lease_expires_at = t + timedelta(seconds=30)
+        run.day_started_at = t
+        s.add(EventRow(run_id=run.id, kind="queued", data={}))
+    with migrated() as s:
+        back = s.get(RunRow, run.id)
+        assert back.started_at == t and back.started_at.tzinfo is UTC
+        assert back.started_at.hour == 12 and back.started_at.microsecond == 123456
+        assert back.lease_expires_at == t + timedelta(seconds=30)
+        assert back.day_started_at.tzinfo is UTC
+        # comparisons in SQL bind through the same type: a lease expired 10 s before t + 40 s
+        expired = select(RunRow.id).where(RunRow.lease_expires_at < t + timedelta(seconds=40))
+        assert s.scalars(expired).all() == [run.id]
+        assert s.scalar(select(EventRow.created_at)).tzinfo is UTC
+    with migrated.begin() as s, pytest.raises(StatementError, match="naive datetime"):
+        s.get(RunRow, run.id).finished_at = datetime(2026, 1, 1)
+        s.flush()
