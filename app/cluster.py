@@ -10,22 +10,16 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
-from datetime import timedelta
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager, nullcontext, suppress
+from typing import Any, TypeVar
 
-from distributed import Client, Future, LocalCluster, WorkerPlugin, fire_and_forget
-from sqlalchemy import select
-from sqlalchemy.exc import OperationalError
-from sqlalchemy.orm import Session, sessionmaker
-
-from app.db.models import RunRow, utcnow
-from app.db.session import db_reason
-from app.lifecycle import ACTIVE, RunStatus, lease_expired, transition
-from app.runner import ATTEMPTS, LEASE_S, execute_run
+from distributed import Client, Future, LocalCluster, WorkerPlugin, as_completed
 
 log = logging.getLogger("hierctl.cluster")
+R = TypeVar("R")
 
 
 class _Nice(WorkerPlugin):
@@ -42,8 +36,9 @@ class _Nice(WorkerPlugin):
 def embedded_cluster(workers: int) -> LocalCluster:
     """A ``LocalCluster`` of ``workers`` processes with one thread each, on loopback only.
 
-    No dashboard (it would need bokeh and open a port), ``spawn``ed workers that share nothing
-    with the caller (no forked sockets, locks or database connections).
+    Its scheduler's HTTP server (which Dask always starts) on a free loopback port, not 8787,
+    which another cluster or server may hold; ``spawn``ed workers that share nothing with the
+    caller (no forked sockets, locks or database connections).
     """
     if workers < 1:
         raise ValueError(f"workers: need at least 1, got {workers}")
@@ -52,7 +47,7 @@ def embedded_cluster(workers: int) -> LocalCluster:
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",
         silence_logs=logging.WARNING,
     )
 
@@ -83,188 +78,74 @@ def connect(
         cluster.close()
 
 
-def task_key(run_id: int, generation: int, attempt: int) -> str:
-    """One key per (run, queueing, claim): every supervisor that sees the same state submits
-    the same key, and the scheduler runs it once."""
-    return f"hierctl-run-{run_id}-{generation}-{attempt}"
+class SchedulerUnreachable(ConnectionError):
+    """``--scheduler`` names no reachable Dask scheduler (refused, timed out, not an address)."""
 
 
-class Supervisor:
-    """Keeps the database's runs and the cluster's tasks in step, every ``watch_s``.
+CONNECT_TIMEOUT = "30s"  # to an external scheduler; read at each call (tests shorten it)
 
-    Not in the data path: the tasks read and write the database themselves; a supervisor
-    only starts tasks and ends runs no task can end. On each tick it
 
-    - submits a task for every queued run (``fire_and_forget``: it runs even if this process
-      goes away);
-    - resumes a running run whose lease expired (its worker was lost) by submitting a task
-      that takes it over, or, with no scheduler to run it, makes it ``interrupted``;
-    - fails a run whose day has not been stored ``day_timeout_s`` after it began (a hung
-      solver or worker, which cannot be trusted to time itself out) and restarts its worker
-      through its nanny;
-    - fails a queued run whose task could not start (e.g. a worker without a database).
+def _kill_embedded_workers(client: Client) -> None:
+    """SIGKILL the worker processes of an embedded cluster so closing it does not wait.
 
-    ``runs`` limits it to some runs (a study's); by default it adopts every run of the
-    database, so a restarted API server resumes supervising what an earlier one started.
+    A nanny asks its worker to finish the task in flight and kills it only 4 s later (with a
+    warning); a run takes minutes. ``close_gracefully`` first, or the nanny would restart the
+    killed worker. An external cluster's workers are not ours: its runs are cancelled only.
     """
+    cluster = getattr(client, "cluster", None)
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid is None:
+            continue
+        nanny.close_gracefully(reason="hierctl-interrupted")
+        with suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
 
-    def __init__(
-        self,
-        client: Client,
-        factory: sessionmaker[Session],
-        url: str,
-        *,
-        lease_s: float = LEASE_S,
-        day_timeout_s: float = 1800.0,
-        attempts: int = ATTEMPTS,
-        busy_timeout_ms: int = 30_000,
-        watch_s: float = 2.0,
-        runs: frozenset[int] | None = None,
-    ) -> None:
-        self.client, self.factory, self.url = client, factory, url
-        self.lease_s, self.day_timeout_s, self.attempts = lease_s, day_timeout_s, attempts
-        self.busy_timeout_ms, self.watch_s, self.runs = busy_timeout_ms, watch_s, runs
-        self.futures: dict[str, tuple[int, Future]] = {}
-        self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._watch, name="run-supervisor", daemon=True)
-        self._thread.start()
+@contextmanager
+def _ctrl_c_for_us_only() -> Iterator[None]:
+    """Block SIGINT while the embedded cluster starts: its threads and the worker processes
+    they spawn inherit the mask, so a terminal's Ctrl-C (sent to the whole process group)
+    reaches only this process, which kills the workers, instead of each worker dying on its
+    own with a traceback. A Ctrl-C meanwhile is delivered on leaving the block."""
+    if not hasattr(signal, "pthread_sigmask") or (
+        threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=30)
 
-    def _watch(self) -> None:
-        while not self._stop.wait(self.watch_s):
-            try:
-                self.tick()
-            except OperationalError as e:  # e.g. locked by another writer: next tick
-                log.warning("supervisor: database unavailable (%s); retrying", db_reason(e))
-            except Exception:  # keep supervising through any other transient error
-                log.exception("supervisor")
+def run_on_dask(
+    fn: Callable[..., R], tasks: Sequence[tuple[Any, ...]], scheduler: str | None, jobs: int
+) -> Iterator[tuple[int, R]]:
+    """``fn(*task)`` for each task as one Dask task; ``(index, result)`` as each finishes.
 
-    def connected(self) -> bool:
-        return self.client.status == "running"
-
-    def submit(self, run_id: int, generation: int, attempt: int) -> None:
-        """Hand the run, queued as (``generation``, ``attempt``), to the cluster (once)."""
-        key = task_key(run_id, generation, attempt)
-        with self._lock:
-            if key in self.futures or not self.connected():
-                return
-            future = self.client.submit(
-                execute_run, run_id, self.url, generation, attempt, self.lease_s,
-                self.busy_timeout_ms, self.attempts, key=key, pure=False,
-            )  # fmt: skip
-            fire_and_forget(future)
-            self.futures[key] = (run_id, future)
-            self.submitted.add(run_id)
-
-    def submit_queued(self, run_id: int) -> None:
-        """Submit a run the API just queued, without waiting for the next tick."""
-        with self.factory() as s:
-            row = s.execute(
-                select(RunRow.generation, RunRow.attempt).where(
-                    RunRow.id == run_id, RunRow.status == RunStatus.QUEUED.value
-                )
-            ).one_or_none()
-        if row is not None:
-            self.submit(run_id, row.generation, row.attempt)
-
-    def tick(self) -> None:
-        self._settle_futures()
-        stmt = select(
-            RunRow.id, RunRow.status, RunRow.generation, RunRow.attempt, RunRow.claim,
-            RunRow.lease_expires_at, RunRow.day_started_at, RunRow.worker,
-            RunRow.first_day, RunRow.days_done,
-        ).where(RunRow.status.in_([s.value for s in ACTIVE]))  # fmt: skip
-        if self.runs is not None:
-            stmt = stmt.where(RunRow.id.in_(self.runs))
-        with self.factory() as s:
-            rows = s.execute(stmt.order_by(RunRow.id)).all()
-        now = utcnow()
-        for r in rows:
-            if r.status == RunStatus.QUEUED:
-                self.submit(r.id, r.generation, r.attempt)
-            elif (
-                self.day_timeout_s
-                and r.day_started_at is not None
-                and (now - r.day_started_at > timedelta(seconds=self.day_timeout_s))
-            ):
-                self._stop_hung(r)
-            elif lease_expired(r.lease_expires_at, now):
-                if self.connected():
-                    self.submit(r.id, r.generation, r.attempt)
-                    continue
-                with self.factory.begin() as s:
-                    error = "its worker was lost while the Dask scheduler was unreachable"
-                    if transition(s, r.id, "interrupt", claim=r.claim, expired=True,
-                                  values={"error": f"{error}; POST .../resume"}):  # fmt: skip
-                        log.error("run %s: %s; interrupted", r.id, error)
-
-    def _stop_hung(self, r: object) -> None:
-        day = r.first_day + r.days_done  # type: ignore[attr-defined]
-        reason = (
-            f"day {day} did not finish within {self.day_timeout_s:g} s (HIERCTL_DAY_TIMEOUT_S); "
-            f"its worker {r.worker} was restarted"  # type: ignore[attr-defined]
-        )
-        with self.factory.begin() as s:
-            if not transition(s, r.id, "fail", claim=r.claim,  # type: ignore[attr-defined]
-                              values={"error": f"{reason}; POST .../resume"},
-                              event={"error": reason}):  # fmt: skip
-                return
-        log.error("run %s: %s", r.id, reason)  # type: ignore[attr-defined]
-        if r.worker and self.connected():  # type: ignore[attr-defined]
-            # in the background: a nanny kills a stopped worker only after its own timeout
-            threading.Thread(
-                target=self._restart,
-                args=(r.worker,),
-                daemon=True,  # type: ignore[attr-defined]
-            ).start()
-
-    def _restart(self, address: str) -> None:
+    On an embedded cluster of ``jobs`` single-threaded processes, or on ``scheduler``'s
+    workers (which need hierctl installed). Leaving early (an interrupt, a failed run, the
+    caller closing the generator) cancels the rest and kills embedded workers at once.
+    Raises :class:`SchedulerUnreachable` before any task if ``scheduler`` cannot be reached.
+    """
+    with ExitStack() as stack:
         try:
-            self.client.restart_workers([address], timeout=60, raise_for_error=False)
-        except Exception as e:
-            log.error("worker %s could not be restarted: %s", address, e)
-
-    def _settle_futures(self) -> None:
-        """Forget finished tasks; a task that raised for a run still queued as it was
-        submitted could not start: the run fails with the reason (resumable)."""
-        with self._lock:
-            done = {k: v for k, v in self.futures.items() if v[1].done()}
-            for k in done:
-                del self.futures[k]
-        for key, (run_id, future) in done.items():
-            if future.status != "error":
-                continue
-            exc = future.exception()
-            generation, attempt = (int(x) for x in key.rsplit("-", 2)[1:])
-            with self.factory.begin() as s:
-                where = {"generation": generation, "attempt": attempt}
-                if transition(
-                    s,
-                    run_id,
-                    "fail",
-                    where=where,
-                    values={"error": f"its task failed: {exc}; POST .../resume"},
-                ):
-                    log.error("run %s: its task failed: %s", run_id, exc)  # fmt: skip
-
-    def interrupt_submitted(self) -> list[int]:
-        """On an embedded cluster's shutdown: this supervisor's active runs → interrupted
-        (their workers stop with the cluster); resumable from the last stored day."""
-        if not self.submitted:
-            return []
-        error = "the server stopped before the run finished; POST .../resume"
-        stopped = []
-        with self.factory.begin() as s:
-            for run_id in sorted(self.submitted):
-                if transition(s, run_id, "interrupt", values={"error": error}):
-                    stopped.append(run_id)
-        return stopped
+            with nullcontext() if scheduler else _ctrl_c_for_us_only():
+                client = stack.enter_context(connect(scheduler, jobs, timeout=CONNECT_TIMEOUT))
+        except (OSError, ValueError) as e:
+            if not scheduler:
+                raise
+            raise SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}") from None
+        futures: list[Future] = []
+        try:
+            if tasks:
+                futures = client.map(fn, *zip(*tasks, strict=True), pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for f in as_completed(futures):
+                yield index[f.key], f.result()
+        except BaseException:
+            client.cancel(futures)
+            _kill_embedded_workers(client)
+            raise

@@ -2,7 +2,7 @@
 
 On start it upgrades the database (Alembic), connects to the Dask scheduler given by
 ``HIERCTL_SCHEDULER`` or starts an embedded ``LocalCluster``, and starts the run supervisor
-(app/cluster.py), which adopts the runs of the database: queued runs start, runs whose worker
+(app/supervisor.py), which adopts the runs of the database: queued runs start, runs whose worker
 was lost resume. On shutdown an embedded cluster stops with the server and its runs become
 interrupted (resumable); with an external scheduler they run on, and a server started later
 shows their progress.
@@ -20,10 +20,11 @@ from starlette.concurrency import run_in_threadpool
 from app import dashboard
 from app.api import errors
 from app.api.routes import days, edges, events, findings, plan, presets, runs, traces, world
-from app.cluster import Supervisor, connect
+from app.cluster import connect
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
 from app.settings import Settings
+from app.supervisor import Supervisor
 
 API_PREFIX = "/api/v1"
 log = logging.getLogger("hierctl.api")
@@ -53,6 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             day_timeout_s=settings.day_timeout_s,
             attempts=settings.run_attempts,
             busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+            scheduler=settings.scheduler,
         )
         supervisor.start()
         try:

@@ -4,14 +4,16 @@ Per seed, three 20-day runs of the `paper` preset: P_E = 0.95 and 0.5 with `neve
 re-planning (the paper's setting) and P_E = 0.5 with `on_divergence`; a fourth run, P_E 0.5
 `never` with the other charging rule ('plan_time'), shows what that choice does. Checks:
 d1, rise, safe, fast, fail, ondiv of :mod:`sim.findings` (the one home of the criteria).
+Every run is one Dask task on an embedded cluster of ``jobs`` worker processes, the same path
+as ``hierctl reproduce --seeds`` (:func:`app.cluster.run_on_dask`).
 Run: .venv/bin/python -m bench.bench_paper [n_seeds] [jobs]  (writes section `paper`)
 """
 
 from __future__ import annotations
 
 import sys
-from concurrent.futures import ProcessPoolExecutor
 
+from app.cluster import run_on_dask
 from bench._report import machine_line, write_section
 from sim.engine import run
 from sim.findings import CHECKS, RunOutline, paper_findings
@@ -41,8 +43,8 @@ def main(n_seeds: int = 10, jobs: int = 2) -> None:
     runs = ((0.95, "never", "plan_soc"), (0.5, "never", "plan_soc"),
             (0.5, "on_divergence", "plan_soc"), (0.5, "never", "plan_time"))  # fmt: skip
     tasks = [(pe, rp, s, ch) for s in range(n_seeds) for pe, rp, ch in runs]
-    with ProcessPoolExecutor(jobs) as ex:
-        outs = list(ex.map(_summary, *zip(*tasks, strict=True)))
+    done = dict(run_on_dask(_summary, tasks, None, jobs))
+    outs = [done[i] for i in range(len(tasks))]
     rows = []
     for s in range(n_seeds):
         a, b, c, d = outs[4 * s : 4 * s + 4]

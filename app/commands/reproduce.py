@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
+from contextlib import closing
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from app.commands.checks import output_dir
+from app.cluster import SchedulerUnreachable, run_on_dask
+from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs
 from sim.config import RunConfig
@@ -52,32 +53,36 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(seeds)
 
 
-def _outline(task: tuple[tuple[int, str], dict]) -> tuple[tuple[int, str], RunOutline]:
-    """One run in a worker process, reduced to what the checks read."""
+def _outline(config: dict) -> RunOutline:
+    """One run on a Dask worker, reduced to what the checks read."""
     from sim.engine import run
 
-    key, config = task
-    return key, RunOutline.of(run(RunConfig.model_validate(config)))
+    return RunOutline.of(run(RunConfig.model_validate(config)))
 
 
-def _across_seeds(cfgs: dict[tuple[int, str], RunConfig], jobs: int, out: Path) -> None:
-    """Every run of every seed in a pool of ``jobs`` processes; the findings per seed."""
+def _across_seeds(
+    cfgs: dict[tuple[int, str], RunConfig], jobs: int, scheduler: str | None, out: Path
+) -> None:
+    """Every run of every seed as a Dask task (see :func:`run_on_dask`); the findings per
+    seed."""
     outlines: dict[tuple[int, str], RunOutline] = {}
-    tasks = [(k, c.model_dump(mode="json")) for k, c in cfgs.items()]
+    keys = list(cfgs)
+    tasks = [(cfgs[k].model_dump(mode="json"),) for k in keys]
     try:
-        # Pool (not ProcessPoolExecutor): leaving the block terminates the workers, so an
-        # interrupt does not wait for the runs in flight
         with (
-            mp.get_context("spawn").Pool(jobs) as pool,
             progress(len(tasks), "runs") as step,
+            closing(run_on_dask(_outline, tasks, scheduler, jobs)) as done,
         ):
-            for key, outline in pool.imap_unordered(_outline, tasks):
+            for i, outline in done:
+                key = keys[i]
                 outlines[key] = outline
                 first = outline.first_strand
                 step(
                     f"seed {key[0]}, {key[1]}: {sum(outline.planned)} customers planned, "
                     + (f"first strand on day {first}" if first else "no strand")
                 )
+    except SchedulerUnreachable as e:
+        raise bad("--scheduler", str(e)) from None
     except KeyboardInterrupt:
         typer.echo(f"interrupted after {len(outlines)} of {len(tasks)} runs; nothing written")
         raise typer.Exit(130) from None
@@ -116,10 +121,20 @@ def reproduce(
         str | None,
         typer.Option(
             help="Several worlds, e.g. 0-9 or 0,3,7: the findings per seed and how many pass "
-            "(no figures or per-run files; runs in --jobs processes).",
+            "(no figures or per-run files; each run a Dask task, see --jobs, --scheduler).",
         ),
     ] = None,
-    jobs: Annotated[int, typer.Option(min=1, help="Worker processes for --seeds.")] = 2,
+    jobs: Annotated[
+        int, typer.Option(min=1, help="Worker processes of the embedded Dask cluster (--seeds).")
+    ] = 2,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            envvar="HIERCTL_SCHEDULER",
+            help="Run --seeds on this Dask scheduler (tcp://HOST:8786; its workers need "
+            "hierctl) instead of an embedded cluster of --jobs processes.",
+        ),
+    ] = None,
     days: Annotated[int | None, typer.Option(help="Days to simulate.")] = None,
     preset_name: Annotated[str, typer.Option("--preset", help="Named preset.")] = "paper",
     config: Annotated[
@@ -152,7 +167,7 @@ def reproduce(
             for s in parse_seeds(seeds)
             for label in labels
         }  # all validated before the first run starts
-        _across_seeds(cfgs, jobs, output_dir(out))
+        _across_seeds(cfgs, jobs, scheduler, output_dir(out))
         return
     by_label = {label: cfg_of(label, seed) for label in labels}
     # before the first run: a bad --out must not cost the runs

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -11,6 +12,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
+from app import cluster
 from app.cli import cli
 from app.commands.reproduce import parse_seeds
 
@@ -131,6 +133,24 @@ def test_reproduce_across_seeds_stops_at_once_on_ctrl_c(tmp_path) -> None:
 def said(output: str) -> str:
     """The output with rich's error box and its line wrapping undone."""
     return " ".join(output.replace("│", " ").split())
+
+
+def test_reproduce_refuses_a_scheduler_it_cannot_reach(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1)  # a refused port is retried until then
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        closed = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    cases = [
+        (["--scheduler", closed], {}, f"no Dask scheduler at {closed}: Timed out"),
+        ([], {"HIERCTL_SCHEDULER": "nowhere"}, "no Dask scheduler at nowhere: missing port"),
+    ]
+    for args, env, needle in cases:
+        r = runner.invoke(cli, ["reproduce", "--preset", "small", "--days", "1", "--seeds", "0-1",
+                                *args, "--out", str(tmp_path)], env=env)  # fmt: skip
+        assert r.exit_code == 2, (args, r.output)
+        assert "'--scheduler'" in said(r.output) and needle in said(r.output), r.output
+        assert "runs 1/" not in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "findings.json").exists()
 
 
 def test_config_file_errors_name_the_file_and_the_problem(tmp_path) -> None:

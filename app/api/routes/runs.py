@@ -9,10 +9,10 @@ from sqlalchemy.orm import Session
 
 from app import runs as ops
 from app.api.deps import PathInt, get_db, get_settings, get_supervisor
-from app.cluster import Supervisor
 from app.db.models import DB_INT_MAX
 from app.schemas.runs import RunCreate, RunExtend, RunOut, RunPage, RunStatus
 from app.settings import Settings
+from app.supervisor import Supervisor
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 

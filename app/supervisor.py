@@ -1,0 +1,228 @@
+"""The run supervisor: keeps the database's runs and the cluster's tasks in step."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from datetime import timedelta
+
+from distributed import Client, Future, fire_and_forget
+from sqlalchemy import select
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.db.models import RunRow, utcnow
+from app.db.session import db_reason
+from app.lifecycle import ACTIVE, RunStatus, lease_expired, transition
+from app.runner import ATTEMPTS, LEASE_S, execute_run
+
+log = logging.getLogger("hierctl.supervisor")
+
+
+def task_key(run_id: int, generation: int, attempt: int) -> str:
+    """One key per (run, queueing, claim): every supervisor that sees the same state submits
+    the same key, and the scheduler runs it once."""
+    return f"hierctl-run-{run_id}-{generation}-{attempt}"
+
+
+class Supervisor:
+    """Keeps the database's runs and the cluster's tasks in step, every ``watch_s``.
+
+    Not in the data path: the tasks read and write the database themselves; a supervisor
+    only starts tasks and ends runs no task can end. On each tick it
+
+    - submits a task for every queued run (``fire_and_forget``: it runs even if this process
+      goes away);
+    - resumes a running run whose lease expired (its worker was lost) by submitting a task
+      that takes it over, or, with no scheduler to run it, makes it ``interrupted``;
+    - fails a run whose day has not been stored ``day_timeout_s`` after it began (a hung
+      solver or worker, which cannot be trusted to time itself out) and restarts its worker
+      through its nanny;
+    - fails a queued run whose task could not start (e.g. a worker without a database).
+
+    ``runs`` limits it to some runs (a study's); by default it adopts every run of the
+    database, so a restarted API server resumes supervising what an earlier one started.
+    """
+
+    def __init__(
+        self,
+        client: Client,
+        factory: sessionmaker[Session],
+        url: str,
+        *,
+        lease_s: float = LEASE_S,
+        day_timeout_s: float = 1800.0,
+        attempts: int = ATTEMPTS,
+        busy_timeout_ms: int = 30_000,
+        watch_s: float = 2.0,
+        runs: frozenset[int] | None = None,
+        scheduler: str | None = None,
+    ) -> None:
+        self.client, self.factory, self.url = client, factory, url
+        self.scheduler = scheduler  # reconnect to it if the client gave up on it
+        self._own_client: Client | None = None
+        self.lease_s, self.day_timeout_s, self.attempts = lease_s, day_timeout_s, attempts
+        self.busy_timeout_ms, self.watch_s, self.runs = busy_timeout_ms, watch_s, runs
+        self.futures: dict[str, tuple[int, Future]] = {}
+        self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._watch, name="run-supervisor", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+        if self._own_client is not None:
+            self._own_client.close()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self.watch_s):
+            try:
+                self.tick()
+            except OperationalError as e:  # e.g. locked by another writer: next tick
+                log.warning("supervisor: database unavailable (%s); retrying", db_reason(e))
+            except Exception:  # keep supervising through any other transient error
+                log.exception("supervisor")
+
+    def connected(self) -> bool:
+        """Whether tasks can be submitted now. A client that gave up on its scheduler (down
+        longer than the client's reconnect timeout) is replaced by a new one once the
+        scheduler answers again."""
+        if self.client.status == "running":
+            return True
+        if self.scheduler and self.client.status in ("closed", "closing", "failed"):
+            try:
+                client = Client(self.scheduler, timeout="5s")
+            except (OSError, TimeoutError):
+                return False
+            if self._own_client is not None:
+                self._own_client.close()
+            self.client = self._own_client = client
+            with self._lock:
+                self.futures.clear()  # they belonged to the old client
+            log.warning("supervisor: connected to the scheduler %s again", self.scheduler)
+            return True
+        return False
+
+    def submit(self, run_id: int, generation: int, attempt: int) -> None:
+        """Hand the run, queued as (``generation``, ``attempt``), to the cluster (once)."""
+        key = task_key(run_id, generation, attempt)
+        with self._lock:
+            if key in self.futures or not self.connected():
+                return
+            future = self.client.submit(
+                execute_run, run_id, self.url, generation, attempt, self.lease_s,
+                self.busy_timeout_ms, self.attempts, key=key, pure=False,
+            )  # fmt: skip
+            fire_and_forget(future)
+            self.futures[key] = (run_id, future)
+            self.submitted.add(run_id)
+
+    def submit_queued(self, run_id: int) -> None:
+        """Submit a run the API just queued, without waiting for the next tick."""
+        with self.factory() as s:
+            row = s.execute(
+                select(RunRow.generation, RunRow.attempt).where(
+                    RunRow.id == run_id, RunRow.status == RunStatus.QUEUED.value
+                )
+            ).one_or_none()
+        if row is not None:
+            self.submit(run_id, row.generation, row.attempt)
+
+    def tick(self) -> None:
+        self._settle_futures()
+        stmt = select(
+            RunRow.id, RunRow.status, RunRow.generation, RunRow.attempt, RunRow.claim,
+            RunRow.lease_expires_at, RunRow.day_started_at, RunRow.worker,
+            RunRow.first_day, RunRow.days_done,
+        ).where(RunRow.status.in_([s.value for s in ACTIVE]))  # fmt: skip
+        if self.runs is not None:
+            stmt = stmt.where(RunRow.id.in_(self.runs))
+        with self.factory() as s:
+            rows = s.execute(stmt.order_by(RunRow.id)).all()
+        now = utcnow()
+        for r in rows:
+            if r.status == RunStatus.QUEUED:
+                self.submit(r.id, r.generation, r.attempt)
+            elif (
+                self.day_timeout_s
+                and r.day_started_at is not None
+                and (now - r.day_started_at > timedelta(seconds=self.day_timeout_s))
+            ):
+                self._stop_hung(r)
+            elif lease_expired(r.lease_expires_at, now):
+                if self.connected():
+                    self.submit(r.id, r.generation, r.attempt)
+                    continue
+                with self.factory.begin() as s:
+                    error = "its worker was lost while the Dask scheduler was unreachable"
+                    if transition(s, r.id, "interrupt", claim=r.claim, expired=True,
+                                  values={"error": f"{error}; POST .../resume"}):  # fmt: skip
+                        log.error("run %s: %s; interrupted", r.id, error)
+
+    def _stop_hung(self, r: object) -> None:
+        day = r.first_day + r.days_done  # type: ignore[attr-defined]
+        reason = (
+            f"day {day} did not finish within {self.day_timeout_s:g} s (HIERCTL_DAY_TIMEOUT_S); "
+            f"its worker {r.worker} was restarted"  # type: ignore[attr-defined]
+        )
+        with self.factory.begin() as s:
+            if not transition(s, r.id, "fail", claim=r.claim,  # type: ignore[attr-defined]
+                              values={"error": f"{reason}; POST .../resume"},
+                              event={"error": reason}):  # fmt: skip
+                return
+        log.error("run %s: %s", r.id, reason)  # type: ignore[attr-defined]
+        if r.worker and self.connected():  # type: ignore[attr-defined]
+            # in the background: a nanny kills a stopped worker only after its own timeout
+            threading.Thread(
+                target=self._restart,
+                args=(r.worker,),
+                daemon=True,  # type: ignore[attr-defined]
+            ).start()
+
+    def _restart(self, address: str) -> None:
+        try:
+            self.client.restart_workers([address], timeout=60, raise_for_error=False)
+        except Exception as e:
+            log.error("worker %s could not be restarted: %s", address, e)
+
+    def _settle_futures(self) -> None:
+        """Forget finished tasks; a task that raised for a run still queued as it was
+        submitted could not start: the run fails with the reason (resumable)."""
+        with self._lock:
+            done = {k: v for k, v in self.futures.items() if v[1].done()}
+            for k in done:
+                del self.futures[k]
+        for key, (run_id, future) in done.items():
+            if future.status != "error":
+                continue
+            exc = future.exception()
+            generation, attempt = (int(x) for x in key.rsplit("-", 2)[1:])
+            with self.factory.begin() as s:
+                where = {"generation": generation, "attempt": attempt}
+                if transition(
+                    s,
+                    run_id,
+                    "fail",
+                    where=where,
+                    values={"error": f"its task failed: {exc}; POST .../resume"},
+                ):
+                    log.error("run %s: its task failed: %s", run_id, exc)  # fmt: skip
+
+    def interrupt_submitted(self) -> list[int]:
+        """On an embedded cluster's shutdown: this supervisor's active runs → interrupted
+        (their workers stop with the cluster); resumable from the last stored day."""
+        if not self.submitted:
+            return []
+        error = "the server stopped before the run finished; POST .../resume"
+        stopped = []
+        with self.factory.begin() as s:
+            for run_id in sorted(self.submitted):
+                if transition(s, run_id, "interrupt", values={"error": error}):
+                    stopped.append(run_id)
+        return stopped
