@@ -63,7 +63,10 @@ def _replay_traversal(engine: Engine, agent, cols: dict[str, np.ndarray], t: dic
     if len(idx) < 2:
         return
     edge = (int(t["from_node"]), int(t["to_node"]))
-    agent.sa0.update(edge, cols["v"][idx], cols["soc"][idx])
+    v = cols["v"][idx]  # a copy (fancy indexing): the row is also the next edge's start
+    if t["arrived"] and t.get("arrival_speed") is not None:
+        v[-1] = t["arrival_speed"]  # the trace shows the vehicle at rest at the node
+    agent.sa0.update(edge, v, cols["soc"][idx])
     if not t["arrived"]:
         return  # DM0 keeps only trajectories that reached the node
     pos = engine.world.positions
@@ -71,7 +74,8 @@ def _replay_traversal(engine: Engine, agent, cols: dict[str, np.ndarray], t: dic
         (float(pos[edge[0], 0]), float(pos[edge[0], 1])),
         (float(pos[edge[1], 0]), float(pos[edge[1], 1])),
     )
-    states = np.column_stack([cols[k][idx] for k in ("z", "y", "theta", "v", "soc")])
+    states = np.column_stack([cols["z"][idx], cols["y"][idx], cols["theta"][idx], v,
+                              cols["soc"][idx]])  # fmt: skip
     inputs = np.column_stack([cols["a"][idx[:-1]], cols["delta"][idx[:-1]]])
     ss = agent.dm0.safe_sets.setdefault(edge, SafeSet(agent.settings.ss_memory))
     ss.length = frame.length

@@ -74,6 +74,9 @@ class Traversal:
     trace_end: int
     plan_t: np.ndarray  # the batch plan on the dt grid (time since departure) ...
     plan_soc: np.ndarray  # ... and its SOC: π0 at departure, for Fig. 5
+    # speed on reaching the node (≤ stop_speed), which DM0's safe set keeps; the trace then
+    # shows the vehicle at rest there. None: not arrived
+    arrival_speed: float | None = None
 
 
 @dataclass

@@ -258,6 +258,7 @@ def vehicle_process(
                 trace_end=len(buf),
                 plan_t=np.arange(bp.steps + 1) * dt,
                 plan_soc=bp.states[:, SOC].copy(),
+                arrival_speed=float(x[3]) if arrived else None,
             )
         )
         if stranded and ctx.on_strand is not None:

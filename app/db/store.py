@@ -84,6 +84,7 @@ def _traversal(tr: Traversal) -> dict[str, Any]:
         "trace_end": tr.trace_end,
         "plan_t": [float(x) for x in tr.plan_t],
         "plan_soc": [finite(x) for x in tr.plan_soc],
+        "arrival_speed": tr.arrival_speed,
     }
 
 
