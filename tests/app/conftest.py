@@ -140,7 +140,12 @@ def server(
     backend = getattr(request, "param", "sqlite")
     data_dir = tmp_path_factory.mktemp("hierctl-data")
     with fresh_database(backend, data_dir) as url:
-        srv = Server(data_dir, database_url=None if backend == "sqlite" else url)
+        # a lost worker's run resumes 3 s after its last renewal (default 30 s)
+        srv = Server(
+            data_dir,
+            database_url=None if backend == "sqlite" else url,
+            env={"HIERCTL_LEASE_S": "3"},
+        )
         srv.start()
         try:
             yield srv

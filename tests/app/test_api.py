@@ -1,4 +1,4 @@
-"""Scripted API tests against a real uvicorn process and a real SQLite file.
+"""Scripted API tests against a real uvicorn process, on SQLite and on PostgreSQL.
 
 The runs are real engine runs (CasADi Level 0, exact Level 1 router) on a small world; what
 the API serves is checked against the engine's own results for the same seed, computed here.
@@ -23,6 +23,7 @@ SMALL = {"preset": "small", "seed": 1, "days": 3, "config": {"world": WORLD}}
 # QP memory at every departure), so the service's numbers equal the engine's up to what
 # the storage round-trip may round.
 TOL = 1e-9
+LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
 
 
 @pytest.fixture(scope="module")
@@ -307,9 +308,51 @@ def test_extend_a_finished_run(server) -> None:
         assert all(e["latest"]["day"] == 2 for e in ev)
 
 
-def test_restart_mid_run_keeps_finished_days_and_resumes(tmp_path, reference) -> None:
+def _kill_started(server, run_id: int, started: str) -> int:
+    """SIGKILL the worker process executing run ``run_id`` once ``started`` (SQL counting
+    something the run stored) is non-zero; the run's days done at the kill."""
+    import os
+    import time
+
+    t0 = time.monotonic()
+    while True:
+        ((n,),) = server.query(started, id=run_id)
+        ((pid,),) = server.query("SELECT worker_pid FROM runs WHERE id = :id", id=run_id)
+        if n and pid:
+            break
+        assert time.monotonic() - t0 < 60, "the run never started"
+        time.sleep(0.01)
+    assert pid != server.proc.pid
+    os.kill(pid, signal.SIGKILL)  # e.g. a solver crash or the OOM killer
+    ((done,),) = server.query("SELECT days_done FROM runs WHERE id = :id", id=run_id)
+    return done
+
+
+def _compare_with_reference(c, run_id: int, ref_days) -> None:
+    """Every stored day drives as the straight engine run did: Level 1 is restored exactly,
+    Level 0 (α̂ exactly, safe sets up to the stored arrival speed) up to round-off."""
+    days = c.get(f"/runs/{run_id}/days").json()
+    for d in days:
+        ref = ref_days[d["day"] - 1]
+        assert [v["customers_served"] for v in d["vehicles"]] == [
+            v.customers_served for v in ref.vehicles
+        ]
+        pv = c.get(f"/runs/{run_id}/days/{d['day']}/plans").json()["vehicles"]
+        for got, want in zip(pv, ref.vehicles, strict=True):
+            assert [s["node"] for s in got["plans"][0]["stops"]] == want.plans[0].nodes
+            assert [x["node"] for x in got["visits"]] == [x.node for x in want.visits]
+            np.testing.assert_allclose(
+                [x["soc"] for x in got["visits"]], [x.soc for x in want.visits], atol=0.05
+            )
+
+
+def test_a_crashed_server_loses_only_the_day_in_progress(tmp_path, reference) -> None:
+    """SIGKILL the server with its embedded cluster mid-run. Its workers stop at the end of
+    their day (their scheduler is gone: interrupted) or die with it (the run's lease
+    expires and the next server resumes it by itself); either way the days stored are
+    kept, and the run completes as the straight run."""
     _, ref_days = reference
-    srv = Server(tmp_path).start()
+    srv = Server(tmp_path, env=LEASE).start()
     try:
         with srv.client() as c:
             run_id = c.post("/runs", json={**SMALL, "days": 4}).json()["id"]
@@ -317,110 +360,60 @@ def test_restart_mid_run_keeps_finished_days_and_resumes(tmp_path, reference) ->
         srv.stop(signal.SIGKILL)  # a crash: no shutdown handler runs
         srv.start()
         with srv.client() as c:
-            run = c.get(f"/runs/{run_id}").json()
-            assert run["status"] == "interrupted"
+            run = wait_for(c, run_id, finished, timeout=120)
             kept = run["progress"]["days_done"]
             assert 1 <= kept <= 4
-            days = c.get(f"/runs/{run_id}/days").json()
-            assert [d["day"] for d in days] == list(range(1, kept + 1))
-            assert days[0]["customers_served"] == ref_days[0].customers_served
-            assert c.post(f"/runs/{run_id}/extend", json={"days": 0}).status_code == 422
-            r = c.post(f"/runs/{run_id}/resume")
-            if kept == 4:
-                pytest.skip("the crash came after the last day (machine too fast)")
-            assert r.status_code == 202, r.text
-            run = wait_for(c, run_id, finished)
+            assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == list(
+                range(1, kept + 1)
+            )
+            if run["status"] == "interrupted":
+                assert "closed" in run["error"] and "resume" in run["error"]
+                assert c.post(f"/runs/{run_id}/extend", json={"days": 0}).status_code == 422
+                assert c.post(f"/runs/{run_id}/resume").status_code == 202, run
+                run = wait_for(c, run_id, finished)
             assert run["status"] == "succeeded", run["error"]
-            days = c.get(f"/runs/{run_id}/days").json()
-            assert [d["day"] for d in days] == [1, 2, 3, 4]
-            # the first resumed day is planned from the restored history, as in a straight run
-            nxt = kept + 1
-            plans = c.get(f"/runs/{run_id}/days/{nxt}/plans").json()
-            assert [[s["node"] for s in v["plans"][0]["stops"]] for v in plans["vehicles"]] == [
-                v.plans[0].nodes for v in ref_days[nxt - 1].vehicles
-            ]
-            # Level 0 is restored too (α̂ exactly, safe sets up to the stored arrival speed):
-            # the resumed days drive as the straight run did, up to round-off
-            for d in days[kept:]:
-                ref = ref_days[d["day"] - 1]
-                assert [v["customers_served"] for v in d["vehicles"]] == [
-                    v.customers_served for v in ref.vehicles
-                ]
-                pv = c.get(f"/runs/{run_id}/days/{d['day']}/plans").json()["vehicles"]
-                for got, want in zip(pv, ref.vehicles, strict=True):
-                    assert [x["node"] for x in got["visits"]] == [x.node for x in want.visits]
-                    np.testing.assert_allclose(
-                        [x["soc"] for x in got["visits"]], [x.soc for x in want.visits], atol=0.05
-                    )
+            assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3, 4]
+            _compare_with_reference(c, run_id, ref_days)
             kinds = [k for k, _ in _events(c, run_id)]
             assert kinds.count("day_finished") == 4
-            assert kinds.count("run_started") == 2
     finally:
         srv.stop()
 
 
-def test_a_dead_worker_interrupts_its_run_which_resumes(server) -> None:
-    import os
-    import sqlite3
-
+def test_a_dead_worker_costs_its_day_and_the_run_resumes_by_itself(server, reference) -> None:
+    """kill -9 the worker executing a run: Dask runs its task again, which takes the run
+    over once the dead worker's lease has expired, from the last stored day."""
+    _, ref_days = reference
     with server.client() as c:
         run_id = c.post("/runs", json={**SMALL, "days": 4}).json()["id"]
-        wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
-        with sqlite3.connect(server.data_dir / "hierctl.db") as db:
-            (pid,) = db.execute("SELECT worker_pid FROM runs WHERE id = ?", (run_id,)).fetchone()
-        assert pid and pid != server.proc.pid
-        os.kill(pid, signal.SIGKILL)  # e.g. a solver crash or the OOM killer
-        run = wait_for(c, run_id, finished, timeout=60)
-        if run["status"] == "succeeded":
-            pytest.skip("the run finished before the kill landed")
-        assert run["status"] == "interrupted" and f"pid {pid}" in run["error"]
-        assert c.post(f"/runs/{run_id}/resume").status_code == 202
-        run = wait_for(c, run_id, finished)
+        done = _kill_started(server, run_id, "SELECT days_done FROM runs WHERE id = :id")
+        run = wait_for(c, run_id, finished, timeout=120)
         assert run["status"] == "succeeded", run["error"]
+        if done == 4:
+            pytest.skip("the run finished before the kill landed")
+        ((attempt,),) = server.query("SELECT attempt FROM runs WHERE id = :id", id=run_id)
+        assert attempt == 2, "claimed, then taken over once"
         assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3, 4]
+        _compare_with_reference(c, run_id, ref_days)
+        assert [k for k, _ in _events(c, run_id)].count("run_started") == 2
 
 
 def test_a_continuation_killed_before_its_first_day_resumes(server, first_run) -> None:
     """Its start (the bounds it inherits, stored as day first − 1) is written before day 1:
-    a resume must rewrite it, not trip over the rows already there."""
-    import os
-    import sqlite3
-    import time
-
-    db_path = server.data_dir / "hierctl.db"
+    the run taken over must rewrite it, not trip over the rows already there."""
+    started_sql = "SELECT count(*) FROM events WHERE run_id = :id AND kind = 'run_started'"
+    bounds_sql = "SELECT count(*) FROM edge_bounds WHERE run_id = :id AND day = 3"
     with server.client() as c:
         run_id = c.post("/runs", json={"continue_from": first_run["id"], "days": 3}).json()["id"]
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 60:
-            with sqlite3.connect(db_path) as db:
-                (started,) = db.execute(
-                    "SELECT count(*) FROM events WHERE run_id = ? AND kind = 'run_started'",
-                    (run_id,),
-                ).fetchone()
-                (pid,) = db.execute(
-                    "SELECT worker_pid FROM runs WHERE id = ?", (run_id,)
-                ).fetchone()
-            if started:
-                break
-            time.sleep(0.01)
-        assert started and pid
-        os.kill(pid, signal.SIGKILL)
-        run = wait_for(c, run_id, finished, timeout=60)
-        if run["status"] == "succeeded" or run["progress"]["days_done"] > 0:
+        done = _kill_started(server, run_id, started_sql)
+        ((kept,),) = server.query(bounds_sql, id=run_id)  # before the take-over (a lease later)
+        if done > 0:
             pytest.skip("the first day was stored before the kill landed")
-        with sqlite3.connect(db_path) as db:
-            (kept,) = db.execute(
-                "SELECT count(*) FROM edge_bounds WHERE run_id = ? AND day = 3", (run_id,)
-            ).fetchone()
         assert kept > 0, "the inherited bounds were stored before day 1"
-        assert c.post(f"/runs/{run_id}/resume").status_code == 202
-        run = wait_for(c, run_id, finished)
+        run = wait_for(c, run_id, finished, timeout=120)
         assert run["status"] == "succeeded", run["error"]
         assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [4, 5, 6]
-        with sqlite3.connect(db_path) as db:
-            (again,) = db.execute(
-                "SELECT count(*) FROM edge_bounds WHERE run_id = ? AND day = 3", (run_id,)
-            ).fetchone()
+        ((again,),) = server.query(bounds_sql, id=run_id)
         assert again == kept
 
 
@@ -446,10 +439,9 @@ def test_run_workers_get_the_configured_niceness(tmp_path) -> None:
 
 def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
     """Another process holds SQLite's write lock past the busy timeout: the running run's
-    next day cannot be written, and the queued run behind it cannot be claimed. The first
-    becomes interrupted with its stored days kept (and resumes); the second is claimed again
-    once the database is free. Before, the first stayed `running` and the second `queued`
-    until the server restarted."""
+    next day cannot be written. Its task keeps the day in memory and writes it once the lock
+    is free; the run goes on under the same claim and stores every day once. Meanwhile reads
+    work (WAL) and a request that must write is a 503 that stores nothing."""
     import sqlite3
     import time
 
@@ -460,23 +452,19 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
         with srv.client() as c:
             a = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
             wait_for(c, a, lambda r: r["progress"]["days_done"] >= 1)
-            b = c.post("/runs", json={**SMALL, "days": 1}).json()["id"]  # waits for the worker
             lock = sqlite3.connect(db_path, isolation_level=None)
             lock.execute("BEGIN IMMEDIATE")  # the write lock, as another writer would hold it
             log_path = tmp_path / f"server-{srv.port}.log"
             try:
-                # hold the lock until a's next day write and then b's claim failed on it, and
-                # the watchdog's first try to settle a failed too (it must try again later)
                 t0 = time.monotonic()
-                needles = [f"run {a}: worker error", f"run {b}: worker error"]
-                needles.append("run watchdog: database unavailable")
-                while not all(n in log_path.read_text() for n in needles):
-                    if c.get(f"/runs/{a}").json()["status"] != "running":  # reads work (WAL)
+                while f"run {a}: day" not in log_path.read_text():
+                    if c.get(f"/runs/{a}").json()["status"] != "running":
                         break
-                    assert time.monotonic() - t0 < 120, "no worker hit the lock"
+                    assert time.monotonic() - t0 < 120, "the worker never hit the lock"
                     time.sleep(0.1)
                 held = c.get(f"/runs/{a}/days").json()
-                assert c.get(f"/runs/{b}").json()["status"] == "queued"
+                time.sleep(1.0)
+                assert len(c.get(f"/runs/{a}/days").json()) == len(held)
                 # a request that must write is refused with a retry hint, and stores nothing
                 total = c.get("/runs").json()["total"]
                 r = c.post("/runs", json={**SMALL, "days": 1})
@@ -486,21 +474,14 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
             finally:
                 lock.rollback()
                 lock.close()
-            run_a = wait_for(c, a, finished, timeout=60)
-            if run_a["status"] == "succeeded":
+            run_a = wait_for(c, a, finished, timeout=120)
+            if len(held) == 20:
                 pytest.skip("the run finished before the lock was taken")
-            assert run_a["status"] == "interrupted", run_a
-            assert run_a["progress"]["days_done"] == len(held)
-            assert "database is locked" in run_a["error"]
-            assert [d["day"] for d in held] == list(range(1, len(held) + 1)) and held
-            run_b = wait_for(c, b, finished, timeout=120)
-            assert run_b["status"] == "succeeded", run_b["error"]
-            assert c.post(f"/runs/{a}/resume").status_code == 202
-            run_a = wait_for(c, a, finished)
             assert run_a["status"] == "succeeded", run_a["error"]
             assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == list(range(1, 21))
-        log = log_path.read_text()
-        assert f"run {b}: its claim failed" in log and f"run {a}: its worker could not" in log
+            ((attempt,),) = srv.query("SELECT attempt FROM runs WHERE id = :id", id=a)
+            assert attempt == 1, "the same claim throughout"
+        assert "database unavailable" in log_path.read_text()
     finally:
         srv.stop()
 

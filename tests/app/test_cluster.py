@@ -1,0 +1,253 @@
+"""A real Dask cluster on loopback: `dask scheduler`, two `dask worker` processes and
+`hierctl serve --scheduler`, on a real PostgreSQL (and SQLite) database.
+
+Nothing is mocked: workers are killed with SIGKILL, the API server and the scheduler are
+stopped and started again, and what the runs stored is compared with an uninterrupted run of
+the same seed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.app.conftest import ROOT, Server, finished, free_port, wait_for
+from tests.db_backends import BACKENDS, fresh_database
+
+DASK = str(Path(sys.executable).with_name("dask"))
+LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
+RUN = {"preset": "small", "seed": 3}
+
+
+class DaskCluster:
+    """A scheduler and its workers as subprocesses (each worker: a nanny, one process, one
+    thread), the workers pointed at the test's database."""
+
+    def __init__(self, log_dir: Path, database_url: str) -> None:
+        self.log_dir, self.database_url = log_dir, database_url
+        self.port = free_port()
+        self.scheduler: subprocess.Popen | None = None
+        self.workers: list[subprocess.Popen] = []
+
+    @property
+    def address(self) -> str:
+        return f"tcp://127.0.0.1:{self.port}"
+
+    def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")}
+        env["HIERCTL_DATABASE_URL"] = self.database_url
+        log = open(self.log_dir / f"{name}.log", "a")  # noqa: SIM115
+        return subprocess.Popen([DASK, *args], cwd=ROOT, env=env, stdout=log, stderr=log)
+
+    def start_scheduler(self) -> None:
+        self.scheduler = self._spawn(
+            "scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(self.port),
+                          "--no-dashboard"],
+        )  # fmt: skip
+
+    def start_worker(self) -> None:
+        args = ["worker", self.address, "--nthreads", "1", "--nworkers", "1", "--host",
+                "127.0.0.1", "--no-dashboard", "--death-timeout", "60"]  # fmt: skip
+        self.workers.append(self._spawn(f"worker{len(self.workers)}", args))
+
+    def wait_for_workers(self, n: int, timeout: float = 60.0) -> None:
+        from distributed import Client
+
+        with Client(self.address, timeout=timeout) as c:
+            c.wait_for_workers(n, timeout=timeout)
+
+    def stop(self) -> None:
+        for p in [*self.workers, self.scheduler]:
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        self.workers, self.scheduler = [], None
+
+
+@pytest.fixture(params=BACKENDS)
+def cluster(request, tmp_path) -> Iterator[tuple[DaskCluster, Server]]:
+    with fresh_database(request.param, tmp_path) as url:
+        dask = DaskCluster(tmp_path, url)
+        srv = Server(tmp_path, database_url=url, extra_args=["--scheduler", dask.address],
+                     env=LEASE)  # fmt: skip
+        try:
+            dask.start_scheduler()
+            dask.start_worker()
+            dask.start_worker()
+            dask.wait_for_workers(2)
+            srv.start()
+            yield dask, srv
+        finally:
+            srv.stop()
+            dask.stop()
+
+
+def _driven(c: httpx.Client, run_id: int) -> list[tuple[list[int], list[list[int]], list]]:
+    """Per day: customers served per vehicle, the nodes each vehicle visited, its SOCs."""
+    out = []
+    for d in c.get(f"/runs/{run_id}/days").json():
+        vehicles = c.get(f"/runs/{run_id}/days/{d['day']}/plans").json()["vehicles"]
+        out.append((
+            [v["customers_served"] for v in d["vehicles"]],
+            [[x["node"] for x in v["visits"]] for v in vehicles],
+            [[x["soc"] for x in v["visits"]] for v in vehicles],
+        ))  # fmt: skip
+    return out
+
+
+def test_a_worker_killed_mid_run_costs_only_its_day(cluster) -> None:
+    """kill -9 the worker executing a run: Dask runs the task again, which takes the run
+    over once the dead worker's lease expires and goes on from the last stored day. What it
+    stores equals an uninterrupted run of the same seed on the other worker."""
+    _dask, srv = cluster
+    with srv.client() as c:
+        killed = c.post("/runs", json={**RUN, "days": 30}).json()["id"]
+        straight = c.post("/runs", json={**RUN, "days": 30}).json()["id"]
+        run = wait_for(c, killed, lambda r: r["progress"]["days_done"] >= 3)
+        ((pid, _worker),) = srv.query("SELECT worker_pid, worker FROM runs WHERE id = :i", i=killed)
+        os.kill(pid, signal.SIGKILL)
+        done_at_kill = c.get(f"/runs/{killed}").json()["progress"]["days_done"]
+        run = wait_for(c, killed, finished, timeout=240)
+        assert run["status"] == "succeeded", run["error"]
+        if done_at_kill == 30:
+            pytest.skip("the run finished before the kill landed")
+        ((attempt, pid_after),) = srv.query(
+            "SELECT attempt, worker_pid FROM runs WHERE id = :i", i=killed
+        )
+        assert attempt == 2 and pid_after != pid  # taken over once, by another process
+        assert wait_for(c, straight, finished)["status"] == "succeeded"
+        days = c.get(f"/runs/{killed}/days").json()
+        assert [d["day"] for d in days] == list(range(1, 31))
+        got, want = _driven(c, killed), _driven(c, straight)
+        for day, (g, w) in enumerate(zip(got, want, strict=True), start=1):
+            assert g[0] == w[0] and g[1] == w[1], f"day {day}"
+            for gs, ws in zip(g[2], w[2], strict=True):  # Level 0 restored up to round-off
+                np.testing.assert_allclose(gs, ws, atol=0.05, err_msg=f"day {day}")
+        started = [e for e in _event_kinds(c, killed) if e == "run_started"]
+        assert len(started) == 2
+
+
+def _event_kinds(c: httpx.Client, run_id: int) -> list[str]:
+    kinds = []
+    with c.stream("GET", f"/runs/{run_id}/events") as r:
+        for line in r.iter_lines():
+            if line.startswith("event: "):
+                kinds.append(line[7:])
+    return kinds
+
+
+def test_the_api_server_is_not_in_the_data_path(cluster) -> None:
+    """SIGKILL the API server mid-run: the run goes on on the cluster; a server started
+    later shows it finished with every day stored."""
+    _dask, srv = cluster
+    with srv.client() as c:
+        run_id = c.post("/runs", json={**RUN, "days": 12}).json()["id"]
+        wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
+    srv.stop(signal.SIGKILL)
+    t0 = time.monotonic()
+    while srv.query("SELECT status FROM runs WHERE id = :i", i=run_id)[0][0] == "running":
+        assert time.monotonic() - t0 < 120, "the run stopped with the API server"
+        time.sleep(0.2)
+    srv.start()
+    with srv.client() as c:
+        run = c.get(f"/runs/{run_id}").json()
+        assert run["status"] == "succeeded", run["error"]
+        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == list(range(1, 13))
+
+
+def test_a_run_whose_scheduler_stops_is_interrupted_and_resumes(cluster) -> None:
+    dask, srv = cluster
+    with srv.client() as c:
+        run_id = c.post("/runs", json={**RUN, "days": 200}).json()["id"]
+        wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
+        dask.scheduler.send_signal(signal.SIGTERM)
+        dask.scheduler.wait(timeout=30)
+        run = wait_for(c, run_id, finished, timeout=120)
+        assert run["status"] == "interrupted", run
+        kept = run["progress"]["days_done"]
+        assert "resume" in run["error"]
+        dask.stop()  # workers whose scheduler went away: started afresh with it
+        dask.start_scheduler()
+        dask.start_worker()
+        dask.wait_for_workers(1)
+        assert c.post(f"/runs/{run_id}/resume").status_code == 202
+        run = wait_for(c, run_id, lambda r: r["progress"]["days_done"] > kept, timeout=120)
+        assert c.post(f"/runs/{run_id}/cancel").status_code == 202
+        run = wait_for(c, run_id, finished, timeout=120)
+        assert run["status"] == "cancelled"
+        days = [d["day"] for d in c.get(f"/runs/{run_id}/days").json()]
+        assert days == list(range(1, run["progress"]["days_done"] + 1))
+
+
+def test_eight_runs_on_two_workers_with_twenty_readers(cluster) -> None:
+    _dask, srv = cluster
+    errors: list[str] = []
+    stop = threading.Event()
+    with srv.client() as c:
+        ids = [c.post("/runs", json={**RUN, "seed": s, "days": 3}).json()["id"] for s in range(8)]
+
+    def read(k: int) -> None:
+        with srv.client() as rc:
+            while not stop.is_set():
+                run_id = ids[k % len(ids)]
+                for path in (f"/runs/{run_id}", f"/runs/{run_id}/days", "/runs",
+                             f"/runs/{run_id}/edges"):  # fmt: skip
+                    try:
+                        r = rc.get(path)
+                        if r.status_code != 200:
+                            errors.append(f"{path}: {r.status_code} {r.text[:200]}")
+                    except httpx.HTTPError as e:
+                        errors.append(f"{path}: {e!r}")
+
+    readers = [threading.Thread(target=read, args=(k,)) for k in range(20)]
+    for t in readers:
+        t.start()
+    try:
+        with srv.client() as c:
+            runs = [wait_for(c, i, finished, timeout=300) for i in ids]
+    finally:
+        stop.set()
+        for t in readers:
+            t.join()
+    assert [r["status"] for r in runs] == ["succeeded"] * 8, [r["error"] for r in runs]
+    assert errors == []
+    workers = {row[0] for row in srv.query("SELECT worker FROM runs")}
+    assert len(workers) == 2, "both workers executed runs"
+
+
+@pytest.mark.parametrize("cluster", ["sqlite"], indirect=True)
+def test_a_day_past_the_timeout_fails_the_run_and_restarts_its_worker(cluster) -> None:
+    """HIERCTL_DAY_TIMEOUT_S shorter than a paper day (~2 s): the supervisor fails the run
+    (resumable) and restarts the worker through its nanny; the cluster then runs the next."""
+    dask, srv = cluster
+    srv.stop()
+    srv.extra_env["HIERCTL_DAY_TIMEOUT_S"] = "0.5"
+    srv.start()
+    with srv.client() as c:
+        run_id = c.post("/runs", json={"preset": "paper", "days": 3}).json()["id"]
+        wait_for(c, run_id, lambda r: r["status"] == "running", timeout=60)
+        ((pid,),) = srv.query("SELECT worker_pid FROM runs WHERE id = :i", i=run_id)
+        run = wait_for(c, run_id, finished, timeout=60)
+    assert run["status"] == "failed", run
+    assert "did not finish within 0.5 s" in run["error"] and "resume" in run["error"]
+    t0 = time.monotonic()
+    while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
+        assert time.monotonic() - t0 < 60, "the worker was not restarted"
+        time.sleep(0.2)
+    dask.wait_for_workers(2)  # its nanny started a new one
+    srv.stop()
+    del srv.extra_env["HIERCTL_DAY_TIMEOUT_S"]
+    srv.start()
+    with srv.client() as c:
+        nxt = c.post("/runs", json={**RUN, "days": 1}).json()["id"]
+        assert wait_for(c, nxt, finished, timeout=120)["status"] == "succeeded"

@@ -1,0 +1,127 @@
+"""The run state machine on a real SQLite file and a real PostgreSQL: the table is the law."""
+
+from __future__ import annotations
+
+import threading
+from datetime import timedelta
+
+import pytest
+from sqlalchemy import update
+
+from app.db.migrate import upgrade
+from app.db.models import EventRow, RunRow, utcnow
+from app.db.session import make_engine, make_session_factory
+from app.errors import Conflict, NotFound
+from app.lifecycle import TRANSITIONS, RunStatus, request_cancel, transition
+from app.runs import create_run
+from app.schemas.runs import RunCreate
+from app.settings import Settings
+
+
+@pytest.fixture
+def factory(db_url):
+    upgrade(db_url)
+    engine = make_engine(db_url, 5_000)
+    yield make_session_factory(engine)
+    engine.dispose()
+
+
+def _new_run(factory, status: RunStatus = RunStatus.QUEUED, **values) -> int:
+    with factory.begin() as s:
+        run_id = create_run(s, RunCreate(preset="small", days=1), Settings()).id
+    with factory.begin() as s:
+        s.execute(update(RunRow).where(RunRow.id == run_id).values(status=status.value, **values))
+    return run_id
+
+
+def _status(factory, run_id: int) -> str | None:
+    with factory() as s:
+        run = s.get(RunRow, run_id)
+        return None if run is None else run.status
+
+
+@pytest.mark.parametrize("action", sorted(TRANSITIONS))
+def test_each_action_applies_exactly_to_its_sources(factory, action) -> None:
+    t = TRANSITIONS[action]
+    for status in RunStatus:
+        run_id = _new_run(factory, status, claim="c", lease_expires_at=utcnow())
+        with factory.begin() as s:
+            took = transition(s, run_id, action)
+        assert took == (status in t.sources), (action, status)
+        want = (t.target.value if t.target else None) if took else status.value
+        assert _status(factory, run_id) == want, (action, status)
+
+
+def test_a_refused_transition_is_a_conflict_and_a_missing_run_not_found(factory) -> None:
+    run_id = _new_run(factory, RunStatus.SUCCEEDED)
+    with factory.begin() as s, pytest.raises(Conflict, match="is succeeded"):
+        transition(s, run_id, "resume", strict=True)
+    with factory.begin() as s, pytest.raises(NotFound):
+        transition(s, run_id + 1000, "resume", strict=True)
+    with factory.begin() as s:
+        assert transition(s, run_id, "delete", strict=True)
+    with factory.begin() as s, pytest.raises(NotFound):
+        transition(s, run_id, "delete", strict=True)
+
+
+def test_the_claim_and_the_lease_guard_a_transition(factory) -> None:
+    live = utcnow() + timedelta(seconds=60)
+    run_id = _new_run(factory, RunStatus.RUNNING, claim="mine", lease_expires_at=live)
+    with factory.begin() as s:
+        assert not transition(s, run_id, "succeed", claim="stale")
+        assert not transition(s, run_id, "take_over", claim="mine", expired=True)
+    with factory.begin() as s:
+        s.execute(
+            update(RunRow)
+            .where(RunRow.id == run_id)
+            .values(lease_expires_at=utcnow() - timedelta(seconds=1))
+        )
+    with factory.begin() as s:
+        assert transition(s, run_id, "take_over", claim="mine", expired=True,
+                          values={"claim": "next"})  # fmt: skip
+    with factory.begin() as s:
+        assert not transition(s, run_id, "succeed", claim="mine")
+        assert transition(s, run_id, "succeed", claim="next")
+    with factory() as s:
+        run = s.get(RunRow, run_id)
+        assert (run.status, run.claim, run.lease_expires_at) == ("succeeded", None, None)
+        assert run.finished_at is not None and run.finished_at.tzinfo is not None
+        kinds = [e.kind for e in s.query(EventRow).filter_by(run_id=run_id)]
+        assert kinds[-1] == "run_finished"
+
+
+def test_cancel_stops_a_queued_run_and_flags_a_running_one(factory) -> None:
+    queued, running, done = (
+        _new_run(factory, st) for st in (RunStatus.QUEUED, RunStatus.RUNNING, RunStatus.FAILED)
+    )
+    with factory.begin() as s:
+        request_cancel(s, queued)
+        request_cancel(s, running)
+    with factory.begin() as s, pytest.raises(Conflict, match="is failed"):
+        request_cancel(s, done)
+    with factory() as s:
+        assert s.get(RunRow, queued).status == "cancelled"
+        run = s.get(RunRow, running)
+        assert (run.status, run.cancel_requested) == ("running", True)
+
+
+@pytest.mark.parametrize("action", ["delete", "resume", "claim"])
+def test_racing_actors_one_wins(factory, action) -> None:
+    """Eight threads, eight sessions, one transition each on one run: exactly one wins, the
+    others change nothing (compare-and-set in the database, not in Python)."""
+    source = next(iter(TRANSITIONS[action].sources))
+    run_id = _new_run(factory, source)
+    wins: list[bool] = []
+    gate = threading.Barrier(8)
+
+    def act() -> None:
+        gate.wait()
+        with factory.begin() as s:
+            wins.append(transition(s, run_id, action, values={} if action == "delete" else None))
+
+    threads = [threading.Thread(target=act) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(wins) == [False] * 7 + [True]
