@@ -1,8 +1,9 @@
 # hierctl service: `hierctl serve` on port 8000, the SQLite history on the /data volume.
 #   docker build -t hierctl .
 #   docker run -p 8000:8000 -v hierctl-data:/data hierctl
-# Any SQLAlchemy URL instead of SQLite: -e HIERCTL_DATABASE_URL=postgresql+psycopg://...
-# (the driver is not in the image; add it to a derived image).
+# PostgreSQL instead of SQLite: -e HIERCTL_DATABASE_URL=postgresql+psycopg://... (psycopg, the
+# `postgres` extra, is in the image). The same image runs a Dask cluster's scheduler and
+# workers (`dask scheduler`, `dask worker`): compose.yaml puts it all together.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -12,9 +13,10 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg
 
 WORKDIR /opt/hierctl
-# pinned dependencies first: this layer is rebuilt only when the lock file changes
-COPY requirements.lock ./
-RUN pip install -r requirements.lock
+# pinned dependencies first: this layer is rebuilt only when a lock file changes. The runtime
+# lock, plus the `postgres` extra (psycopg) at the versions requirements-dev.lock pins
+COPY requirements.lock requirements-dev.lock ./
+RUN pip install -r requirements.lock -c requirements-dev.lock "psycopg[binary]"
 COPY pyproject.toml README.md ./
 COPY app ./app
 COPY sim ./sim

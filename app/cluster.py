@@ -33,7 +33,7 @@ class _Nice(WorkerPlugin):
             os.nice(self.nice)
 
 
-def embedded_cluster(workers: int) -> LocalCluster:
+def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     """A ``LocalCluster`` of ``workers`` processes with one thread each, on loopback only.
 
     Its scheduler's HTTP server (which Dask always starts) on a free loopback port, not 8787,
@@ -42,7 +42,7 @@ def embedded_cluster(workers: int) -> LocalCluster:
     """
     if workers < 1:
         raise ValueError(f"workers: need at least 1, got {workers}")
-    return LocalCluster(
+    cluster = LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
@@ -50,6 +50,10 @@ def embedded_cluster(workers: int) -> LocalCluster:
         dashboard_address="127.0.0.1:0",
         silence_logs=logging.WARNING,
     )
+    if nice:  # on every worker, also those its nannies start later
+        with Client(cluster) as client:
+            client.register_plugin(_Nice(nice), name="hierctl-nice")
+    return cluster
 
 
 @contextmanager
@@ -67,11 +71,9 @@ def connect(
         finally:
             client.close()
         return
-    cluster = embedded_cluster(workers)
+    cluster = embedded_cluster(workers, nice)
     client = Client(cluster)
     try:
-        if nice:
-            client.register_plugin(_Nice(nice), name="hierctl-nice")
         yield client
     finally:
         client.close()

@@ -239,6 +239,14 @@ def _finish(
         return transition(s, run_id, action, claim=claim, values=values, event=event)
 
 
+def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -> bool | None:
+    """Whether a cancel is pending; None if the run is no longer held under ``claim``."""
+    with factory() as s:
+        return s.scalar(
+            select(RunRow.cancel_requested).where(RunRow.id == run_id, RunRow.claim == claim)
+        )
+
+
 def _own(s: Session, run_id: int, claim: str, lease_s: float, **values: object) -> None:
     """The first statement of every write: a guarded UPDATE that renews the lease, atomic
     with what follows (on SQLite it takes the write lock): no day is written for a run that
@@ -287,16 +295,18 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
         address, closing = _worker()
         if closing:
             error = f"its Dask worker {address} closed before day {day}; POST .../resume"
-            _finish(factory, run_id, claim, "interrupt", error=error)
-            return "interrupted"
-        with factory() as s:
-            cancel = s.scalar(
-                select(RunRow.cancel_requested).where(RunRow.id == run_id, RunRow.claim == claim)
+            _when_available(
+                lambda error=error: _finish(factory, run_id, claim, "interrupt", error=error),
+                f"run {run_id}: interrupt",
             )
+            return "interrupted"
+        cancel = _when_available(lambda: _cancel_requested(factory, run_id, claim), "cancel?")
         if cancel is None:
             raise Stop
         if cancel:
-            _finish(factory, run_id, claim, "stop_cancelled")
+            _when_available(
+                lambda: _finish(factory, run_id, claim, "stop_cancelled"), f"run {run_id}: cancel"
+            )
             return "cancelled"
         t0 = time.perf_counter()
         result = engine.run_day(day)

@@ -37,7 +37,10 @@ class Settings(BaseSettings):
         "renewed for this long has expired and the run resumes on another worker [s].",
     )
     run_attempts: int = Field(
-        3, ge=1, description="Workers a run may lose per start before it fails (resumable)."
+        3,
+        ge=1,
+        description="Claims of a run per start (its first and each take-over after a lost "
+        "worker): losing its worker this many times fails it (resumable).",
     )
     run_worker_nice: int = Field(
         0,

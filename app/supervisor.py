@@ -204,7 +204,7 @@ class Supervisor:
             exc = future.exception()
             generation, attempt = (int(x) for x in key.rsplit("-", 2)[1:])
             with self.factory.begin() as s:
-                where = {"generation": generation, "attempt": attempt}
+                where = {"generation": generation, "attempt": attempt, "status": "queued"}
                 if transition(
                     s,
                     run_id,

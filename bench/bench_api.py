@@ -1,11 +1,12 @@
 """API latency: the trace and days endpoints of a stored 20-day run while two runs execute.
 
-Starts ``hierctl serve`` (real uvicorn, SQLite in a temp dir, 2 run workers), stores a 20-day
-run, then times GET /days and GET /trace of that run, first idle, then while two other 20-day
-runs execute in the worker pool. Writes section ``api`` of docs/benchmarks.md.
+Starts ``hierctl serve`` (real uvicorn, SQLite in a temp dir, an embedded Dask cluster of 2
+run workers), stores a 20-day run, then times GET /days and GET /trace of that run, first idle,
+then while two other 20-day runs execute as Dask tasks. Writes section ``api`` of
+docs/benchmarks.md.
 
     .venv/bin/python bench/bench_api.py            # paper preset (about 3-5 min)
-    .venv/bin/python bench/bench_api.py --preset small --no-write   # quick look
+    .venv/bin/python bench/bench_api.py --preset small --requests 10 --no-write   # quick look
 """
 
 from __future__ import annotations
@@ -84,10 +85,11 @@ def measure(c: httpx.Client, paths: dict[str, tuple[str, dict]], n: int) -> dict
 
 
 def under_load(c, body, paths, n, load, label):
-    """Latency while two more runs of ``body`` execute; cancels them afterwards."""
+    """Latency while two more runs of ``body`` execute; cancels them afterwards (a run
+    that finished before the end is cancelled no more: its status is reported)."""
     ids = [c.post("/runs", json={**body, "seed": s}).json()["id"] for s in (1, 2)]
-    for lid in ids:
-        wait(c, lid, lambda r: r["status"] == "running")
+    for lid in ids:  # not queued any more (a short run may be over before we look)
+        wait(c, lid, lambda r: r["status"] != "queued")
     load[label] = os.getloadavg()[0]
     out = measure(c, paths, n)
     states = [c.get(f"/runs/{lid}").json() for lid in ids]
@@ -167,11 +169,12 @@ def main() -> None:
             "",
             machine_line(),
             "",
-            f"Real uvicorn (`hierctl serve`, 1 server process, 2 run workers), SQLite in WAL "
+            f"Real uvicorn (`hierctl serve`, 1 server process, an embedded Dask cluster of 2 "
+            "run workers), SQLite in WAL "
             f"mode. Stored run: preset `{args.preset}`, {args.days} days, seed 0 (stored in "
             f"{stored_s:.0f} s); the trace is vehicle {veh} on day {args.days} ({n_steps} "
             f"steps). {args.requests} requests per endpoint, interleaved, one client. 'busy' = "
-            f"while two other {args.days}-day runs execute in the pool (still running at the "
+            f"while two other {args.days}-day runs execute as Dask tasks (still running at the "
             f"end of the measurement, days done then: nice 0 {notes0}, nice 10 {notes10}), with "
             f"the run workers at niceness 0 (the default) or 10 (`HIERCTL_RUN_WORKER_NICE`). "
             f"1-min load average at each phase: {loads} (the machine is shared: anything above "

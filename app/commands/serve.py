@@ -75,7 +75,7 @@ def serve(
         # one embedded cluster for all server processes: each would start its own otherwise
         from app.cluster import embedded_cluster
 
-        cluster = embedded_cluster(settings.run_workers)
+        cluster = embedded_cluster(settings.run_workers, settings.run_worker_nice)
         os.environ["HIERCTL_SCHEDULER"] = cluster.scheduler_address
     import uvicorn
 

@@ -487,11 +487,9 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
 
 
 def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
-    """`kill -- -PGID` (or a service manager) signals the server and its run workers at once.
-    An idle worker killed while it waits for a task held the pool's queue lock for good, and
-    the server then hung at shutdown; busy or idle, it must exit, and its runs resume. (The
-    workers' SIGTERM handler makes that rare, the shutdown's kill after 10 s makes it exit
-    regardless: this test fails only if both are broken.)"""
+    """`kill -- -PGID` (or a service manager) signals the server and its embedded Dask workers
+    at once. Busy or idle, the server must exit (uvicorn re-raises the signal once it has shut
+    down) and the run it held ends interrupted, resumable, instead of hanging the shutdown."""
     import os
 
     srv = Server(tmp_path, run_workers=2, new_session=True)
@@ -515,10 +513,9 @@ def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
 
 
 def test_an_idle_worker_killed_outright_does_not_hang_the_shutdown(tmp_path) -> None:
-    """SIGKILL (the OOM killer) leaves no way to unwind: an idle worker may die holding the
-    pool's queue lock, and Pool.terminate then waits for it forever. The server kills its
-    workers after a timeout and exits. (Without that kill the server hangs whenever a killed
-    worker held the lock, which one of the two idle workers does once both are up.)"""
+    """SIGKILL (the OOM killer) leaves a worker no way to unwind: with both embedded Dask
+    workers killed outright (their nannies may be restarting them), SIGTERM still shuts the
+    server down within a minute."""
     import os
     import subprocess
 

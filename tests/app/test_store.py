@@ -189,7 +189,7 @@ def test_a_created_run_is_stored_with_aware_utc_timestamps(migrated) -> None:
 
 def test_timestamps_are_instants_whatever_the_offset_given(migrated) -> None:
     """An aware time in another zone is stored as its UTC instant; the lease columns of the
-    executor are aware too; a naive datetime is refused (UTC or local time is unknowable)."""
+    supervisor are aware too; a naive datetime is refused (UTC or local time is unknowable)."""
     from app.runs import create_run
     from app.schemas.runs import RunCreate
     from app.settings import Settings

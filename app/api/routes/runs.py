@@ -18,7 +18,7 @@ router = APIRouter(prefix="/runs", tags=["runs"])
 
 Db = Annotated[Session, Depends(get_db)]
 Cfg = Annotated[Settings, Depends(get_settings)]
-Pool = Annotated[Supervisor, Depends(get_supervisor)]
+Super = Annotated[Supervisor, Depends(get_supervisor)]
 
 
 def _accepted(response: Response, run_id: int) -> None:
@@ -26,11 +26,13 @@ def _accepted(response: Response, run_id: int) -> None:
 
 
 @router.post("", status_code=202, response_model=RunOut, summary="Launch a run")
-def create_run(body: RunCreate, response: Response, db: Db, settings: Cfg, pool: Pool) -> RunOut:
+def create_run(
+    body: RunCreate, response: Response, db: Db, settings: Cfg, supervisor: Super
+) -> RunOut:
     """Store the run (queued) and hand it to a worker; poll ``Location`` for its progress."""
     run = ops.create_run(db, body, settings)
     db.commit()
-    pool.submit_queued(run.id)
+    supervisor.submit_queued(run.id)
     _accepted(response, run.id)
     return ops.run_out(run)
 
@@ -64,24 +66,24 @@ def cancel_run(run_id: PathInt, db: Db) -> RunOut:
 
 @router.post("/{run_id}/extend", status_code=202, response_model=RunOut, summary="Add days")
 def extend_run(
-    run_id: PathInt, body: RunExtend, response: Response, db: Db, settings: Cfg, pool: Pool
+    run_id: PathInt, body: RunExtend, response: Response, db: Db, settings: Cfg, supervisor: Super
 ) -> RunOut:
     """Run ``days`` more days after the last one, learning on from the stored history."""
     run = ops.get_run(db, run_id)
     ops.extend_run(db, run, body.days, settings)
     db.commit()
-    pool.submit_queued(run_id)
+    supervisor.submit_queued(run_id)
     _accepted(response, run_id)
     return ops.run_out(ops.get_run(db, run_id))
 
 
 @router.post("/{run_id}/resume", status_code=202, response_model=RunOut, summary="Resume a run")
-def resume_run(run_id: PathInt, response: Response, db: Db, pool: Pool) -> RunOut:
+def resume_run(run_id: PathInt, response: Response, db: Db, supervisor: Super) -> RunOut:
     """Go on from the last stored day of an interrupted, cancelled or failed run."""
     run = ops.get_run(db, run_id)
     ops.resume_run(db, run)
     db.commit()
-    pool.submit_queued(run_id)
+    supervisor.submit_queued(run_id)
     _accepted(response, run_id)
     return ops.run_out(ops.get_run(db, run_id))
 
