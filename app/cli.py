@@ -13,6 +13,7 @@ from app.commands import edge as edge_command
 from app.commands import reproduce as reproduce_command
 from app.commands import run as run_command
 from app.commands import serve as serve_command
+from app.commands import study as study_command
 from app.commands.help import FlagCommand, FlagGroup
 
 cli = typer.Typer(
@@ -50,6 +51,12 @@ cli.command(
     help="The paper's comparison: P_E = 0.95 against 0.5 on the same world, one overlay figure.",
     cls=FlagCommand,
 )(reproduce_command.reproduce)
+cli.command(
+    "study",
+    help="The paper's findings as rates with 95 % intervals over many worlds, P_E values and "
+    "re-plan modes (every run a Dask task; resumable).",
+    cls=FlagCommand,
+)(study_command.study)
 cli.command(
     "serve",
     help="Start the REST service (uvicorn, OpenAPI at /docs) with its embedded run workers.",

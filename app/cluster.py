@@ -87,7 +87,7 @@ class SchedulerUnreachable(ConnectionError):
 CONNECT_TIMEOUT = "30s"  # to an external scheduler; read at each call (tests shorten it)
 
 
-def _kill_embedded_workers(client: Client) -> None:
+def kill_embedded_workers(client: Client) -> None:
     """SIGKILL the worker processes of an embedded cluster so closing it does not wait.
 
     A nanny asks its worker to finish the task in flight and kills it only 4 s later (with a
@@ -105,7 +105,7 @@ def _kill_embedded_workers(client: Client) -> None:
 
 
 @contextmanager
-def _ctrl_c_for_us_only() -> Iterator[None]:
+def ctrl_c_for_us_only() -> Iterator[None]:
     """Block SIGINT while the embedded cluster starts: its threads and the worker processes
     they spawn inherit the mask, so a terminal's Ctrl-C (sent to the whole process group)
     reaches only this process, which kills the workers, instead of each worker dying on its
@@ -134,7 +134,7 @@ def run_on_dask(
     """
     with ExitStack() as stack:
         try:
-            with nullcontext() if scheduler else _ctrl_c_for_us_only():
+            with nullcontext() if scheduler else ctrl_c_for_us_only():
                 client = stack.enter_context(connect(scheduler, jobs, timeout=CONNECT_TIMEOUT))
         except (OSError, ValueError) as e:
             if not scheduler:
@@ -149,5 +149,5 @@ def run_on_dask(
                 yield index[f.key], f.result()
         except BaseException:
             client.cancel(futures)
-            _kill_embedded_workers(client)
+            kill_embedded_workers(client)
             raise

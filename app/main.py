@@ -19,7 +19,18 @@ from starlette.concurrency import run_in_threadpool
 
 from app import dashboard
 from app.api import errors
-from app.api.routes import days, edges, events, findings, plan, presets, runs, traces, world
+from app.api.routes import (
+    days,
+    edges,
+    events,
+    findings,
+    plan,
+    presets,
+    runs,
+    studies,
+    traces,
+    world,
+)
 from app.cluster import connect
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
@@ -84,7 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     errors.install(app)
-    for r in (runs, world, days, traces, edges, events, plan, presets, findings):
+    for r in (runs, world, days, traces, edges, events, plan, presets, findings, studies):
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
 

@@ -66,7 +66,7 @@ def run_out(run: RunRow) -> RunOut:
     )
 
 
-def _apply(cfg: RunConfig, changes: dict[str, Any], prefix: str) -> RunConfig:
+def apply_overrides(cfg: RunConfig, changes: dict[str, Any], prefix: str) -> RunConfig:
     """``cfg`` with ``changes``; an invalid value is a 422 naming ``prefix`` + the field."""
     try:
         return cfg.with_overrides(**changes)
@@ -98,9 +98,10 @@ def _check_caps(cfg: RunConfig, settings: Settings) -> None:
 
 
 def world_key(cfg: RunConfig) -> str:
-    blob = json.dumps(
-        {"world": cfg.world.model_dump(mode="json"), "seed": cfg.seed}, sort_keys=True
-    )
+    world = cfg.world.model_dump(mode="json")
+    if not world["resample_unreachable"]:  # as before the option: stored keys stay valid
+        del world["resample_unreachable"], world["resample_attempts"]
+    blob = json.dumps({"world": world, "seed": cfg.seed}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -159,9 +160,9 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
             base = load_preset(name)
         except ValueError as e:
             raise InvalidInput(str(e).removeprefix("preset: "), "preset") from None
-    cfg = _apply(base, dict(req.config), "config.")
+    cfg = apply_overrides(base, dict(req.config), "config.")
     top = {k: getattr(req, k) for k in _TOP_LEVEL if getattr(req, k) is not None}
-    cfg = _apply(cfg, top, "")
+    cfg = apply_overrides(cfg, top, "")
     if source is not None and (cfg.seed != base.seed or cfg.world != base.world):
         raise InvalidInput(
             f"run {source.id} is on another world: keep its seed ({base.seed}) and world config",

@@ -70,6 +70,9 @@ class Settings(BaseSettings):
         "starts several server processes).",
     )
     page_size_max: int = Field(500, ge=1, description="Largest page of GET /runs.")
+    max_study_runs: int = Field(
+        500, ge=1, description="Cap on the runs of one study (seeds × P_E × modes × populations)."
+    )
     events_poll_s: float = Field(
         0.25, gt=0, description="How often the event stream looks for new events [s]."
     )

@@ -18,7 +18,6 @@ import simpy
 
 from controllers.agent import Level0Agent
 from planners.dm1 import DecisionMaker1
-from planners.problem import ProblemData
 from planners.sa1 import SituationalAwareness1
 from planners.signals import EdgeObservation, VehiclePlan, VehicleState
 from sim.config import RunConfig
@@ -32,26 +31,9 @@ from sim.results import (
     WorldInfo,
 )
 from sim.vehicle import DayContext, vehicle_process
-from sim.world import World, generate_world
+from sim.world import generate_world, planning_problem  # planning_problem: re-exported
 
 ProgressCallback = Callable[[DayResult], None]
-
-
-def planning_problem(world: World) -> ProblemData:
-    """The Level 1 problem of the world, weighted with the priors (DM1 re-weights it)."""
-    cfg = world.config
-    _, t_hi, _, e_hi = world.prior_bounds()
-    return ProblemData(
-        kinds=tuple(k.value for k in world.kinds),
-        time=t_hi,
-        energy=e_hi,
-        fleet_size=cfg.n_vehicles,
-        battery_capacity=cfg.battery,
-        reserve_soc=cfg.reserve,
-        charge_rate=cfg.charge_rate,
-        time_limit=cfg.time_limit,
-        charging=cfg.charging,
-    )
 
 
 class Engine:

@@ -16,9 +16,12 @@ once a day. As checks (the thresholds are ours where the paper gives a picture, 
   the days both ran. A failure is any of the engine's: out of charge, late, not back at the
   depot; a re-plan that turns a strand into a late return has not avoided a failure.
 
-A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7, ``fail``
-without a failure before day 14, ``safe`` without one before day 20) or that needs a run not
-given (``ondiv``) is ``None``, not a pass or a fail.
+Each criterion is one function of one run (:func:`day1_ok`, :func:`rises`, :func:`safe`,
+:func:`fails_by`) or of two runs of one world (:func:`faster`, :func:`fewer_failures`), so
+:func:`paper_findings` (one world) and ``sim.study`` (rates over many worlds, any P_E) decide
+alike. A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7,
+``fail`` without a failure before day 14, ``safe`` without one before day 20) or that needs a
+run not given (``ondiv``) is ``None``, not a pass or a fail.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ RISE_WINDOW = 5  # last days averaged for `rise`
 FAST_DAYS = (2, 7)  # days summed for `fast`, inclusive
 FAIL_BY = 14  # `fail`: out of charge on or before this day
 SAFE_DAYS = 20  # `safe`: the paper's run, with no vehicle out of charge
+PE_SLOW, PE_FAST = 0.95, 0.5  # the paper's two confidences: safe and slow, fast and failing
 
 MARKS = {True: "✓", False: "✗", None: "–"}  # passed, failed, undecided
 
@@ -54,6 +58,7 @@ class RunOutline:
     day1: Sequence[int]  # customers planned per vehicle on day 1
     strands: Sequence[int]  # vehicles out of charge per day
     failures: Sequence[int]  # vehicles failed per day: out of charge, late or not returned
+    served: Sequence[int] = ()  # customers served per day (fleet); () if not recorded
 
     @classmethod
     def of(cls, result: RunResult) -> RunOutline:
@@ -62,12 +67,78 @@ class RunOutline:
             day1=[v.customers_planned for v in result.days[0].vehicles],
             strands=[d.stranded for d in result.days],
             failures=[d.failures for d in result.days],
+            served=result.served_per_day(),
         )
 
     @property
     def first_strand(self) -> int | None:
         """The first day (from 1) a vehicle ran out of charge, None if none did."""
         return next((i + 1 for i, s in enumerate(self.strands) if s), None)
+
+    @property
+    def first_failure(self) -> int | None:
+        """The first day (from 1) a vehicle failed in any way, None if none did."""
+        return next((i + 1 for i, f in enumerate(self.failures) if f), None)
+
+
+def day1_ok(o: RunOutline) -> bool:
+    """``d1``: every vehicle's day-1 plan serves DAY1_CUSTOMERS ± DAY1_TOLERANCE."""
+    return all(abs(x - DAY1_CUSTOMERS) <= DAY1_TOLERANCE for x in o.day1)
+
+
+def late_mean(o: RunOutline) -> float | None:
+    """Mean customers planned over the last RISE_WINDOW days; None if the run is not longer."""
+    if len(o.planned) <= RISE_WINDOW:
+        return None
+    return sum(o.planned[-RISE_WINDOW:]) / RISE_WINDOW
+
+
+def rises(o: RunOutline) -> bool | None:
+    """``rise``: the last days' mean planned above day 1's (None: too short to tell)."""
+    late = late_mean(o)
+    return None if late is None else late > o.planned[0]
+
+
+def safe(o: RunOutline) -> bool | None:
+    """``safe``: no vehicle out of charge in the paper's SAFE_DAYS, not a longer run's; None
+    while none has been but the run is shorter."""
+    s = o.strands[:SAFE_DAYS]
+    if not any(s) and len(s) < SAFE_DAYS:
+        return None
+    return not any(s)
+
+
+def fails_by(o: RunOutline, day: int = FAIL_BY) -> bool | None:
+    """``fail``: a vehicle out of charge on or before ``day``; None while none has been but the
+    run is shorter (it still could)."""
+    first = o.first_strand
+    if first is None and len(o.strands) < day:
+        return None
+    return first is not None and first <= day
+
+
+def early_planned(o: RunOutline) -> int | None:
+    """Σ customers planned over FAST_DAYS (inclusive); None if the run is shorter."""
+    lo, hi = FAST_DAYS
+    return sum(o.planned[lo - 1 : hi]) if len(o.planned) >= hi else None
+
+
+def faster(b: RunOutline, a: RunOutline) -> bool | None:
+    """``fast``: ``b`` planned more than ``a`` over FAST_DAYS (a tie is not faster)."""
+    fb, fa = early_planned(b), early_planned(a)
+    return None if fa is None or fb is None else fb > fa
+
+
+def common_days(d: RunOutline, b: RunOutline) -> int:
+    """The days both runs have: a run that stopped early is compared on its days only."""
+    return min(len(d.failures), len(b.failures))
+
+
+def fewer_failures(d: RunOutline, b: RunOutline) -> bool:
+    """``ondiv``: ``d`` failed fewer vehicle-days than ``b`` over the days both ran (two
+    given runs always decide it: none failing on no common day is not fewer)."""
+    m = common_days(d, b)
+    return sum(d.failures[:m]) < sum(b.failures[:m])
 
 
 @dataclass(frozen=True)
@@ -91,48 +162,42 @@ def paper_findings(
     passed: dict[str, bool | None] = {}
     measured: dict[str, str] = {}
 
-    passed["d1"] = all(abs(x - DAY1_CUSTOMERS) <= DAY1_TOLERANCE for x in a.day1)
+    passed["d1"] = day1_ok(a)
     measured["d1"] = "/".join(map(str, a.day1))
 
-    n = len(a.planned)
-    if n > RISE_WINDOW:
-        late = sum(a.planned[-RISE_WINDOW:]) / RISE_WINDOW
-        passed["rise"] = late > a.planned[0]
+    passed["rise"], late = rises(a), late_mean(a)
+    if late is not None:
         measured["rise"] = f"day 1 {a.planned[0]}, last {RISE_WINDOW} days {late:.1f}"
     else:
-        passed["rise"], measured["rise"] = None, f"needs more than {RISE_WINDOW} days, ran {n}"
+        measured["rise"] = f"needs more than {RISE_WINDOW} days, ran {len(a.planned)}"
 
-    safe = a.strands[:SAFE_DAYS]  # the claim is about the paper's 20 days, not a longer run
-    measured["safe"] = f"{sum(safe)} vehicle-days out of charge in {len(safe)} days"
-    if not any(safe) and len(safe) < SAFE_DAYS:  # none yet, but the paper's claim is 20 days
-        passed["safe"] = None
+    s = a.strands[:SAFE_DAYS]
+    passed["safe"] = safe(a)
+    measured["safe"] = f"{sum(s)} vehicle-days out of charge in {len(s)} days"
+    if passed["safe"] is None:  # none yet, but the paper's claim is 20 days
         measured["safe"] += f"; needs {SAFE_DAYS} to show it"
-    else:
-        passed["safe"] = not any(safe)
 
     lo, hi = FAST_DAYS
-    if min(len(a.planned), len(b.planned)) >= hi:
-        fa, fb = sum(a.planned[lo - 1 : hi]), sum(b.planned[lo - 1 : hi])
-        passed["fast"] = fb > fa
+    passed["fast"], fa, fb = faster(b, a), early_planned(a), early_planned(b)
+    if passed["fast"] is not None:
         measured["fast"] = f"days {lo}–{hi}: {fb} at P_E 0.5, {fa} at 0.95"
     else:
-        passed["fast"], measured["fast"] = None, f"needs {hi} days, ran {len(b.planned)}"
+        measured["fast"] = f"needs {hi} days, ran {len(b.planned)}"
 
     first = b.first_strand
-    if first is None and len(b.strands) < FAIL_BY:  # no failure yet, but it still could
-        passed["fail"] = None
+    passed["fail"] = fails_by(b)
+    if passed["fail"] is None:  # no failure yet, but it still could
         measured["fail"] = f"none in {len(b.strands)} days; needs {FAIL_BY} to rule it out"
     else:
-        passed["fail"] = first is not None and first <= FAIL_BY
         measured["fail"] = f"first on day {first}" if first else f"none in {len(b.strands)} days"
 
     if on_divergence is None:
         passed["ondiv"], measured["ondiv"] = None, "no on_divergence run"
     else:
-        d, m = on_divergence, min(len(on_divergence.failures), len(b.failures))
+        d, m = on_divergence, common_days(on_divergence, b)
         nd, nv = sum(d.failures[:m]), sum(b.failures[:m])
         sd, sv = sum(d.strands[:m]), sum(b.strands[:m])
-        passed["ondiv"] = nd < nv
+        passed["ondiv"] = fewer_failures(d, b)
         measured["ondiv"] = (
             f"{nd} failed ({sd} out of charge) with on_divergence, {nv} ({sv}) with never"
         )

@@ -6,6 +6,10 @@ A :class:`World` is immutable problem data, generated once per run from a
 (node positions and the conservative prior bounds of time and energy). The
 day's true α_ij is drawn by :meth:`World.alpha_for_day`, deterministic in the
 seed and the day, so two runs on the same world see the same days.
+
+With ``resample_unreachable`` the layout is conditioned on every customer being reachable
+under the priors (docs/world.md, *Worlds with every customer reachable*); by default it is
+the paper's uniform draw.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planners.charging import ChargingRule
+from planners.problem import ProblemData
+from planners.routing import unservable_customers
 
 
 class NodeKind(StrEnum):
@@ -33,6 +39,7 @@ class NodeKind(StrEnum):
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 MIN_GRID_SIZE = 10.0  # [m]: see WorldConfig.grid_size
+RESAMPLE_ATTEMPTS = 1000  # paper preset, seeds 0-49: at most 222 draws needed (docs/world.md)
 
 
 class WorldConfig(BaseModel):
@@ -99,6 +106,24 @@ class WorldConfig(BaseModel):
     time_prior_extra: float = Field(
         4.0, ge=0, description="... plus this many seconds for accelerating, braking, turning."
     )
+    resample_unreachable: bool = Field(
+        False,
+        description="Condition the world on every customer being reachable under the priors: "
+        "while some customer is unservable on the prior-weighted Level 1 problem (a fully "
+        "charged vehicle cannot reach it and be back at the depot by time_limit, chargers "
+        "allowed: planners.routing.unservable_customers), redraw the whole world (positions, "
+        "α ranges, speed limits) from the stream [seed, 0, k], k = 1, 2, ... Draw 0 is the "
+        "default world, so seeds that need no redraw give the same world. False (default): "
+        "the paper's uniform draw, whatever it leaves out of reach. Conditions the "
+        "population; see docs/world.md.",
+    )
+    resample_attempts: int = Field(
+        RESAMPLE_ATTEMPTS,
+        ge=1,
+        le=100_000,
+        description="With resample_unreachable: at most this many draws (draw 0 included); a "
+        "seed that needs more is an error. Ignored otherwise.",
+    )
 
     @model_validator(mode="after")
     def _check_ranges(self) -> Self:
@@ -140,6 +165,7 @@ class World:
     alpha_lo: np.ndarray  # (n, n) α_min,ij
     alpha_hi: np.ndarray  # (n, n) α_max,ij
     v_limit: np.ndarray  # (n, n) V_max,ij [m/s]
+    draw: int = 0  # layout draw used: > 0 when resample_unreachable redrew it
 
     @property
     def n_nodes(self) -> int:
@@ -179,9 +205,54 @@ class World:
         return zeros, t_hi, zeros.copy(), e_hi
 
 
+def planning_problem(world: World) -> ProblemData:
+    """The Level 1 problem of the world, weighted with the priors (DM1 re-weights it)."""
+    cfg = world.config
+    _, t_hi, _, e_hi = world.prior_bounds()
+    return ProblemData(
+        kinds=tuple(k.value for k in world.kinds),
+        time=t_hi,
+        energy=e_hi,
+        fleet_size=cfg.n_vehicles,
+        battery_capacity=cfg.battery,
+        reserve_soc=cfg.reserve,
+        charge_rate=cfg.charge_rate,
+        time_limit=cfg.time_limit,
+        charging=cfg.charging,
+    )
+
+
+def unreachable_customers(world: World) -> tuple[int, ...]:
+    """Customers a full vehicle cannot reach and bring back by the limit under the priors.
+
+    DM1 never plans them, so their edges are never driven and never learned: they stay out
+    of reach for the whole run. Cheap (the single-customer router, no engine run).
+    """
+    return unservable_customers(planning_problem(world))
+
+
 def generate_world(config: WorldConfig, seed: int) -> World:
-    """Draw node positions, α ranges and speed limits for a run (Sec. V)."""
-    rng = np.random.default_rng([seed, 0])
+    """Draw node positions, α ranges and speed limits for a run (Sec. V).
+
+    With ``config.resample_unreachable`` redraw until every customer is reachable under
+    the priors (draw 0 is the unconditioned world); ``World.draw`` says which draw it is.
+    """
+    world = _draw_world(config, seed, 0)
+    while config.resample_unreachable and unreachable_customers(world):
+        if world.draw + 1 == config.resample_attempts:
+            raise ValueError(
+                f"world.resample_unreachable: no layout with every customer reachable under "
+                f"the priors in {config.resample_attempts} draws for seed {seed}; raise "
+                f"world.resample_attempts, or make reach easier (a smaller grid_size, more "
+                f"chargers, a larger battery or time_limit)"
+            )
+        world = _draw_world(config, seed, world.draw + 1)
+    return world
+
+
+def _draw_world(config: WorldConfig, seed: int, draw: int) -> World:
+    """One draw of the layout: draw 0 from the stream [seed, 0], draw k from [seed, 0, k]."""
+    rng = np.random.default_rng([seed, 0] if draw == 0 else [seed, 0, draw])
     n = 1 + config.n_customers + config.n_chargers
     positions = rng.uniform(0.0, config.grid_size, size=(n, 2))
     if config.depot_at_center:
@@ -198,7 +269,7 @@ def generate_world(config: WorldConfig, seed: int) -> World:
     for m in (alpha_lo, alpha_hi, v_limit):
         m.setflags(write=False)
     positions.setflags(write=False)
-    return World(config, seed, positions, kinds, alpha_lo, alpha_hi, v_limit)
+    return World(config, seed, positions, kinds, alpha_lo, alpha_hi, v_limit, draw)
 
 
 def _symmetric(m: np.ndarray) -> np.ndarray:

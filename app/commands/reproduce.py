@@ -13,6 +13,7 @@ from app.cluster import SchedulerUnreachable, run_on_dask
 from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs
+from app.seeds import parse_seeds as seeds_of
 from sim.config import RunConfig
 from sim.findings import CHECKS, MARKS, RunOutline, paper_findings
 from sim.results import RunResult, to_dict
@@ -36,21 +37,11 @@ RUNS = {  # label: (P_E, re-planning mode, output sub-directory)
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"0,3,7"`` or a mix (``"0-4,9"``) → the sorted distinct seeds."""
-    seeds: set[int] = set()
-    for part in text.split(","):
-        lo, sep, hi = part.strip().partition("-")
-        try:
-            a = int(lo)
-            b = int(hi) if sep else a
-        except ValueError:
-            raise typer.BadParameter(
-                f"--seeds: {part.strip()!r} is not a seed or a range like 0-9"
-            ) from None
-        if a < 0 or b < a:
-            raise typer.BadParameter(f"--seeds: {part.strip()!r} is not a range of seeds ≥ 0")
-        seeds.update(range(a, b + 1))
-    return sorted(seeds)
+    """``--seeds`` as :func:`app.seeds.parse_seeds` reads it; a bad one is a usage error."""
+    try:
+        return seeds_of(text)
+    except ValueError as e:
+        raise typer.BadParameter(f"--seeds: {e}") from None
 
 
 def _outline(config: dict) -> RunOutline:

@@ -290,3 +290,43 @@ class EventRow(Base):
     day: Mapped[int | None] = mapped_column(BigInt, nullable=True)
     data: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class StudyRow(Base):
+    """A study: a grid of runs over worlds, P_E and re-planning modes (migration 0005)."""
+
+    __tablename__ = "studies"
+    __table_args__ = (
+        UniqueConstraint("key", name="uq_studies_key"),
+        {"sqlite_autoincrement": True},
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    key: Mapped[str] = mapped_column(String(64))  # sha256 of the spec: the same study twice
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    n_runs: Mapped[int] = mapped_column(BigInt)  # distinct runs (a shared world counts once)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    cells: Mapped[list[StudyRunRow]] = relationship(
+        order_by="StudyRunRow.id", cascade="all, delete-orphan", passive_deletes=True
+    )
+
+
+class StudyRunRow(Base):
+    """One cell of a study (population, seed, P_E, replan) and the run that fills it."""
+
+    __tablename__ = "study_runs"
+    __table_args__ = (
+        UniqueConstraint(
+            "study_id", "population", "seed", "p_e", "replan", name="uq_study_runs_cell"
+        ),
+        Index("ix_study_runs_run_id", "run_id"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    population: Mapped[str] = mapped_column(String(16))  # "all" or "conditioned"
+    seed: Mapped[int] = mapped_column(BigInt)
+    p_e: Mapped[float] = mapped_column(Float)
+    replan: Mapped[str] = mapped_column(String(32))

@@ -16,7 +16,7 @@ from app.db.migrate import current, upgrade
 from app.db.models import DB_INT_MAX, Base
 from app.db.session import make_engine, make_session_factory
 
-HEAD = "0004"
+HEAD = "0005"
 
 
 def test_models_and_migrations_agree(db_url) -> None:
@@ -37,7 +37,7 @@ def test_upgrade_is_idempotent_and_reports_the_head(db_url) -> None:
     tables = set(inspect(engine).get_table_names())
     engine.dispose()
     assert {"runs", "days", "plans", "plan_stops", "traces", "edge_observations"} <= tables
-    assert {"edge_bounds", "events", "worlds", "vehicle_days"} <= tables
+    assert {"edge_bounds", "events", "worlds", "vehicle_days", "studies", "study_runs"} <= tables
 
 
 def _insert_0001_history(url: str) -> None:
