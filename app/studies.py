@@ -379,6 +379,18 @@ def study_cells(session: Session, study_id: int) -> list[StudyCell]:
     ]
 
 
+def study_span_s(session: Session, study_id: int) -> float | None:
+    """Seconds from its first run's start to its last run's end (None before both exist)."""
+    first, last = session.execute(
+        select(func.min(RunRow.started_at), func.max(RunRow.finished_at)).where(
+            RunRow.id.in_(run_ids(session, study_id))
+        )
+    ).one()
+    if first is None or last is None:
+        return None
+    return round((last - first).total_seconds(), 1)
+
+
 def list_studies(session: Session, limit: int, offset: int) -> tuple[list[StudyRow], int]:
     rows = session.scalars(
         select(StudyRow).order_by(StudyRow.id.desc()).limit(limit).offset(offset)

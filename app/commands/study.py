@@ -173,8 +173,8 @@ def _study(req: StudyCreate, url_given: bool, out: Path, scheduler: str | None, 
     how = "new" if new else f"stored; {len(resumed)} runs resumed"
     typer.echo(f"study {study_id} ({how}): {len(ids)} runs, database {_shown(url)}")
     try:
-        _execute(factory, url, settings, study_id, ids, scheduler, jobs)
-        _report(factory, study_id, req.max_fail_rate, out)
+        workers = _execute(factory, url, settings, study_id, ids, scheduler, jobs)
+        _report(factory, study_id, req.max_fail_rate, out, workers)
     finally:
         engine.dispose()
 
@@ -193,8 +193,9 @@ def _execute(
     ids: list[int],
     scheduler: str | None,
     jobs: int,
-) -> None:
-    """Supervise the study's runs on the cluster until none is active; a progress line."""
+) -> int | None:
+    """Supervise the study's runs on the cluster until none is active; a progress line.
+    The cluster's workers (None: nothing was left to run)."""
     from app.cluster import (
         CONNECT_TIMEOUT,
         SchedulerUnreachable,
@@ -208,7 +209,7 @@ def _execute(
     with factory() as s:
         p = study_out(s, get_study(s, study_id), with_stats=False).progress
     if p.runs_active == 0:
-        return
+        return None
     with ExitStack() as stack:
         try:
             with nullcontext() if scheduler else ctrl_c_for_us_only():
@@ -249,6 +250,7 @@ def _execute(
             typer.echo("\ninterrupted: the same command resumes the study from its stored days")
             raise typer.Exit(130) from None
         supervisor.stop()
+        return len(client.scheduler_info()["workers"])
 
 
 def _follow(factory: sessionmaker[Session], study_id: int, days0: int) -> None:
@@ -278,10 +280,14 @@ def _follow(factory: sessionmaker[Session], study_id: int, days0: int) -> None:
 
 
 def _report(
-    factory: sessionmaker[Session], study_id: int, max_fail_rate: float | None, out: Path
+    factory: sessionmaker[Session],
+    study_id: int,
+    max_fail_rate: float | None,
+    out: Path,
+    workers: int | None,
 ) -> None:
     """study.json, study.csv, the figures, and the summary on the terminal."""
-    from app.studies import get_study, study_out, study_stats, study_table
+    from app.studies import get_study, study_out, study_span_s, study_stats, study_table
     from sim.figures import study as study_figures
     from sim.study import summary_lines
 
@@ -290,8 +296,15 @@ def _report(
         progress = study_out(s, row, with_stats=False)
         stats = study_stats(s, row, max_fail_rate)
         table = study_table(s, study_id)
-    record = {"study": study_id, **progress.model_dump(mode="json", exclude={"stats"}),
-              "stats": stats, "runs": table}  # fmt: skip
+        span_s = study_span_s(s, study_id)
+    record = {
+        "study": study_id,
+        **progress.model_dump(mode="json", exclude={"stats"}),
+        "span_s": span_s,  # first run started to last finished, over every invocation
+        "workers": workers,  # of this invocation's cluster (None: nothing was left to run)
+        "stats": stats,
+        "runs": table,
+    }
     (out / "study.json").write_text(json.dumps(record, indent=2, ensure_ascii=False))
     columns = [
         *("population", "seed", "p_e", "replan", "run_id", "status", "served_per_day"),

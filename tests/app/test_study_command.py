@@ -38,6 +38,7 @@ def test_a_study_writes_its_table_statistics_and_figures(tmp_path) -> None:
     out = tmp_path / "out"
     record = json.loads((out / "study.json").read_text())
     assert record["stats"]["complete"] and record["progress"]["runs_succeeded"] == 4
+    assert record["workers"] == 2 and record["span_s"] > 0
     rows = list(csv.DictReader((out / "study.csv").open()))
     assert sorted((r["seed"], r["p_e"]) for r in rows) == [
         ("0", "0.5"), ("0", "0.95"), ("1", "0.5"), ("1", "0.95")
@@ -49,7 +50,9 @@ def test_a_study_writes_its_table_statistics_and_figures(tmp_path) -> None:
     r2 = runner.invoke(cli, _args(tmp_path, "--max-fail-rate", "0.2"))
     assert r2.exit_code == 0, r2.output
     assert "study 1 (stored; 0 runs resumed)" in r2.output
-    assert json.loads((out / "study.json").read_text())["stats"] == record["stats"]
+    again = json.loads((out / "study.json").read_text())
+    assert again["stats"] == record["stats"] and again["span_s"] == record["span_s"]
+    assert again["workers"] is None  # nothing was left to run
 
 
 def test_bad_input_is_a_message(tmp_path, monkeypatch) -> None:
