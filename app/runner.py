@@ -288,25 +288,24 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
             data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
             s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
 
+    def end(action: str, **values: Any) -> None:
+        what = f"run {run_id}: {action}"
+        _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
+
     _when_available(start, f"run {run_id}: start")
     for day in range(next_day, last + 1):
         if lease.lost.is_set():
             raise Stop
         address, closing = _worker()
         if closing:
-            error = f"its Dask worker {address} closed before day {day}; POST .../resume"
-            _when_available(
-                lambda error=error: _finish(factory, run_id, claim, "interrupt", error=error),
-                f"run {run_id}: interrupt",
-            )
+            end("interrupt", error=f"its Dask worker {address} closed before day {day}; "
+                "POST .../resume")  # fmt: skip
             return "interrupted"
         cancel = _when_available(lambda: _cancel_requested(factory, run_id, claim), "cancel?")
         if cancel is None:
             raise Stop
         if cancel:
-            _when_available(
-                lambda: _finish(factory, run_id, claim, "stop_cancelled"), f"run {run_id}: cancel"
-            )
+            end("stop_cancelled")
             return "cancelled"
         t0 = time.perf_counter()
         result = engine.run_day(day)
@@ -321,5 +320,5 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
                 )
 
         _when_available(store_day, f"run {run_id}: day {day}")
-    _when_available(lambda: _finish(factory, run_id, claim, "succeed"), f"run {run_id}: end")
+    end("succeed")
     return "succeeded"

@@ -13,14 +13,14 @@ import json
 from typing import Any
 
 from pydantic import ValidationError
-from sqlalchemy import func, select
+from sqlalchemy import case, func, insert, literal, select, true
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from app.db.models import DB_INT_MAX, EdgeObservationRow, EventRow, RunRow, WorldRow
+from app.db.models import DB_INT_MAX, BigInt, EdgeObservationRow, EventRow, RunRow, WorldRow
 from app.errors import Conflict, InvalidInput, NotFound
-from app.lifecycle import ACTIVE, RunStatus, request_cancel, transition
+from app.lifecycle import ACTIVE, RunStatus, transition
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings
 from sim.config import RunConfig, validation_message
@@ -186,28 +186,17 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
     )
     session.add(run)
     session.flush()
-    if source is not None:
-        inherited = session.scalars(
-            select(EdgeObservationRow)
-            .where(EdgeObservationRow.run_id == source.id)
-            .order_by(EdgeObservationRow.id)
-        )
-        session.add_all(
-            EdgeObservationRow(
-                run_id=run.id,
-                day=o.day,
-                vehicle=o.vehicle,
-                i=o.i,
-                j=o.j,
-                from_node=o.from_node,
-                to_node=o.to_node,
-                time=o.time,
-                energy=o.energy,
-                arrival_time=o.arrival_time,
-                inherited=True,
-                source_run_id=o.source_run_id if o.inherited else source.id,
+    if source is not None:  # the source's observations, in one INSERT ... SELECT
+        o = EdgeObservationRow
+        copied = ("day", "vehicle", "i", "j", "from_node", "to_node", "time", "energy",
+                  "arrival_time")  # fmt: skip
+        origin = case((o.inherited, o.source_run_id), else_=literal(source.id, BigInt))
+        rows = select(literal(run.id, BigInt), *(getattr(o, c) for c in copied), true(), origin)
+        session.execute(
+            insert(o).from_select(
+                ["run_id", *copied, "inherited", "source_run_id"],
+                rows.where(o.run_id == source.id).order_by(o.id),
             )
-            for o in inherited
         )
     session.add(EventRow(run_id=run.id, kind="queued", day=None, data={"status": "queued"}))
     return run
@@ -261,11 +250,6 @@ def resume_run(session: Session, run: RunRow) -> None:
     if run.status == RunStatus.SUCCEEDED:
         raise Conflict(f"run {run.id} succeeded: extend it to run more days")
     _requeue(session, run, "resume")
-
-
-def cancel_run(session: Session, run: RunRow) -> None:
-    """A queued run is cancelled at once; a running one at the end of its current day."""
-    request_cancel(session, run.id)
 
 
 def delete_run(session: Session, run_id: int) -> None:

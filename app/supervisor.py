@@ -154,7 +154,7 @@ class Supervisor:
                 and r.day_started_at is not None
                 and (now - r.day_started_at > timedelta(seconds=self.day_timeout_s))
             ):
-                self._stop_hung(r)
+                self._stop_hung(r.id, r.claim, r.worker, r.first_day + r.days_done)
             elif lease_expired(r.lease_expires_at, now):
                 if self.connected():
                     self.submit(r.id, r.generation, r.attempt)
@@ -165,25 +165,17 @@ class Supervisor:
                                   values={"error": f"{error}; POST .../resume"}):  # fmt: skip
                         log.error("run %s: %s; interrupted", r.id, error)
 
-    def _stop_hung(self, r: object) -> None:
-        day = r.first_day + r.days_done  # type: ignore[attr-defined]
-        reason = (
-            f"day {day} did not finish within {self.day_timeout_s:g} s (HIERCTL_DAY_TIMEOUT_S); "
-            f"its worker {r.worker} was restarted"  # type: ignore[attr-defined]
-        )
+    def _stop_hung(self, run_id: int, claim: str, worker: str | None, day: int) -> None:
+        reason = (f"day {day} did not finish within {self.day_timeout_s:g} s "
+                  f"(HIERCTL_DAY_TIMEOUT_S); its worker {worker} was restarted")  # fmt: skip
+        values, event = {"error": f"{reason}; POST .../resume"}, {"error": reason}
         with self.factory.begin() as s:
-            if not transition(s, r.id, "fail", claim=r.claim,  # type: ignore[attr-defined]
-                              values={"error": f"{reason}; POST .../resume"},
-                              event={"error": reason}):  # fmt: skip
+            if not transition(s, run_id, "fail", claim=claim, values=values, event=event):
                 return
-        log.error("run %s: %s", r.id, reason)  # type: ignore[attr-defined]
-        if r.worker and self.connected():  # type: ignore[attr-defined]
-            # in the background: a nanny kills a stopped worker only after its own timeout
-            threading.Thread(
-                target=self._restart,
-                args=(r.worker,),
-                daemon=True,  # type: ignore[attr-defined]
-            ).start()
+        log.error("run %s: %s", run_id, reason)
+        if worker and self.connected():  # in the background: a nanny kills a stopped
+            # worker only after its own timeout
+            threading.Thread(target=self._restart, args=(worker,), daemon=True).start()
 
     def _restart(self, address: str) -> None:
         try:

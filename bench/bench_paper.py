@@ -5,7 +5,7 @@ re-planning (the paper's setting) and P_E = 0.5 with `on_divergence`; a fourth r
 `never` with the other charging rule ('plan_time'), shows what that choice does. Checks:
 d1, rise, safe, fast, fail, ondiv of :mod:`sim.findings` (the one home of the criteria).
 Every run is one Dask task on an embedded cluster of ``jobs`` worker processes, the same path
-as ``hierctl reproduce --seeds`` (:func:`app.cluster.run_on_dask`).
+as ``hierctl reproduce --seeds`` (:func:`app.batch.run_on_dask`).
 Run: .venv/bin/python -m bench.bench_paper [n_seeds] [jobs]  (writes section `paper`)
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 
-from app.cluster import run_on_dask
+from app.batch import run_on_dask
 from bench._report import machine_line, write_section
 from sim.engine import run
 from sim.findings import CHECKS, RunOutline, paper_findings

@@ -9,7 +9,8 @@ from typing import Annotated
 
 import typer
 
-from app.cluster import SchedulerUnreachable, run_on_dask
+from app.batch import run_on_dask
+from app.cluster import SchedulerUnreachable
 from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from app.commands.run import build_config, day_table, run_with_progress, write_outputs

@@ -196,13 +196,8 @@ def _execute(
 ) -> int | None:
     """Supervise the study's runs on the cluster until none is active; a progress line.
     The cluster's workers (None: nothing was left to run)."""
-    from app.cluster import (
-        CONNECT_TIMEOUT,
-        SchedulerUnreachable,
-        connect,
-        ctrl_c_for_us_only,
-        kill_embedded_workers,
-    )
+    from app.batch import ctrl_c_for_us_only, kill_embedded_workers
+    from app.cluster import CONNECT_TIMEOUT, SchedulerUnreachable, connect
     from app.studies import get_study, study_out
     from app.supervisor import Supervisor
 

@@ -209,3 +209,35 @@ def test_a_claim_waits_for_a_locked_database(db) -> None:
         lock.close()
     task.join(timeout=120)
     assert result == ["succeeded"]
+
+
+def test_a_continuation_of_a_continuation_inherits_every_observation_once(db) -> None:
+    """``continue_from`` copies the source's observations (its own and those it inherited,
+    in their order) marked ``inherited`` with the run each one was made in."""
+    from app.db.models import EdgeObservationRow as Obs
+
+    url, factory = db
+    a = _queue(factory, 1)
+    assert execute_run(a, url, generation=0, attempt=0) == "succeeded"
+    ids = [a]
+    for _ in range(2):
+        with factory.begin() as s:
+            body = RunCreate(continue_from=ids[-1], days=1)
+            ids.append(create_run(s, body, Settings()).id)
+        assert execute_run(ids[-1], url, generation=0, attempt=0) == "succeeded"
+
+    def rows(run_id: int) -> list[tuple]:
+        with factory() as s:
+            return [
+                (o.day, o.vehicle, o.from_node, o.to_node, o.time, o.energy, o.inherited,
+                 o.source_run_id)
+                for o in s.scalars(select(Obs).where(Obs.run_id == run_id).order_by(Obs.id))
+            ]  # fmt: skip
+
+    own = {r: [x for x in rows(r) if not x[6]] for r in ids}
+    assert all(own.values())
+    c = rows(ids[2])
+    made_in = [ids[0]] * len(own[ids[0]]) + [ids[1]] * len(own[ids[1]])
+    assert [x[:6] for x in c if x[6]] == [x[:6] for x in own[ids[0]] + own[ids[1]]]
+    assert [x[7] for x in c if x[6]] == made_in
+    assert [x for x in c if not x[6]] == own[ids[2]] and own[ids[2]][0][0] == 3

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from app import runs as ops
 from app.api.deps import PathInt, get_db, get_settings, get_supervisor
 from app.db.models import DB_INT_MAX
+from app.lifecycle import request_cancel
 from app.schemas.runs import RunCreate, RunExtend, RunOut, RunPage, RunStatus
 from app.settings import Settings
 from app.supervisor import Supervisor
@@ -58,8 +59,7 @@ def get_run(run_id: PathInt, db: Db) -> RunOut:
 @router.post("/{run_id}/cancel", status_code=202, response_model=RunOut, summary="Cancel a run")
 def cancel_run(run_id: PathInt, db: Db) -> RunOut:
     """A queued run stops at once; a running one after the day in progress."""
-    run = ops.get_run(db, run_id)
-    ops.cancel_run(db, run)
+    request_cancel(db, run_id)  # 404 for an unknown run, 409 for a stopped one
     db.commit()
     return ops.run_out(ops.get_run(db, run_id))
 

@@ -26,6 +26,13 @@ const state = {
   events: null,
   traceCache: new Map(),
   plansCache: new Map(),
+  studies: [],
+  studyId: null,
+  study: null, // GET /studies/{id} of the open study, with its stats
+  studyRows: [], // GET /studies/{id}/runs: one row per cell
+  studyThreshold: null, // max_fail_rate asked for in the view (null: the study's own)
+  studyDrawn: null, // what the study charts show: key + stats, redrawn only when it changes
+  studyEta: null, // {t0, d0}: when the page first saw the running study, and its days then
 };
 
 class ApiError extends Error {
@@ -47,15 +54,20 @@ function report(e) {
   }
 }
 
-async function api(path, opts = {}) {
+// the status too: POST /studies answers 202 for a new study, 200 for the stored one
+async function request(path, opts = {}) {
   const r = await fetch(API + path, {
     headers: { "content-type": "application/json", accept: "application/json" },
     ...opts,
   });
-  if (r.status === 204) return null;
+  if (r.status === 204) return { status: 204, body: null };
   const body = await r.json().catch(() => null);
   if (!r.ok) throw new ApiError(r.status, body);
-  return body;
+  return { status: r.status, body };
+}
+
+async function api(path, opts = {}) {
+  return (await request(path, opts)).body;
 }
 
 // ---------- chart helpers ----------
@@ -134,13 +146,16 @@ function socAxis(title, values) {
 
 // The location hash holds what a reload or a shared link must show again: "#run-3" opens
 // run 3 (the links of old pages are just that), "&compare=1,4" ticks runs 1 and 4,
-// "&view=compare" opens Compare on them, e.g. "#run-3&compare=1,4&view=compare".
+// "&view=compare" opens Compare on them, e.g. "#run-3&compare=1,4&view=compare";
+// "#study-2" opens the study view on study 2 (the ticks may follow it: "#study-2&compare=1,4").
 function parseHash(hash = location.hash) {
-  const out = { run: null, compare: null, view: null };
+  const out = { run: null, compare: null, view: null, study: null };
   for (const part of hash.replace(/^#/, "").split("&")) {
     const run = /^run-(\d+)$/.exec(part);
+    const study = /^study-(\d+)$/.exec(part);
     const cmp = /^compare=([\d,]*)$/.exec(part);
     if (run) out.run = Number(run[1]);
+    else if (study) out.study = Number(study[1]);
     else if (cmp) out.compare = cmp[1].split(",").filter(Boolean).map(Number);
     else if (part === "view=compare") out.view = "compare";
   }
@@ -150,7 +165,8 @@ function parseHash(hash = location.hash) {
 // replaceState: ticking runs or switching views is no step back for the browser's history
 function writeHash() {
   const parts = [];
-  if (state.runId != null) parts.push(`run-${state.runId}`);
+  if (!$("view-study").hidden && state.studyId != null) parts.push(`study-${state.studyId}`);
+  else if (state.runId != null) parts.push(`run-${state.runId}`);
   const ticked = [...state.compare].sort((a, b) => a - b);
   if (ticked.length) parts.push(`compare=${ticked.join(",")}`);
   if (!$("view-compare").hidden) parts.push("view=compare");
@@ -290,35 +306,43 @@ function schedulePoll() {
   const busy = state.runs.some((r) => ACTIVE.has(r.status));
   pollTimer = setTimeout(async () => {
     try { await refreshRuns(); } catch (e) { report(e); }
+    try { await refreshStudies(); } catch (e) { reportStudy(e); }
     schedulePoll();
   }, busy ? 1500 : 5000);
 }
 
 // ---------- launch form ----------
 
-function clearFormErrors() {
-  const form = $("run-form");
+// the run form by default; the study form passes its own ids
+function clearFormErrors(formId = "run-form", boxId = "form-error") {
+  const form = $(formId);
   form.querySelectorAll(".invalid").forEach((el) => el.classList.remove("invalid"));
   form.querySelectorAll(".field-error").forEach((el) => el.remove());
-  $("form-error").hidden = true;
-  $("form-error").textContent = "";
+  $(boxId).hidden = true;
+  $(boxId).textContent = "";
 }
 
-function showFormErrors(detail, errors) {
-  const form = $("run-form");
-  $("form-error").textContent = detail;
-  $("form-error").hidden = false;
+// each error under the input its field names, or under the input of the longest prefix of
+// its dotted path: "config.world.grid_size" under the config JSON, "p_e.1" under P_E
+function showFormErrors(detail, errors, formId = "run-form", boxId = "form-error") {
+  const form = $(formId);
+  $(boxId).textContent = detail;
+  $(boxId).hidden = false;
   for (const { field, reason } of errors || []) {
     if (!field) continue;
-    let input = form.querySelector(`[name="${CSS.escape(field)}"]`);
-    if (!input && field.startsWith("config")) input = $("f-config");
+    let input = null;
+    const path = field.split(".");
+    for (let n = path.length; n > 0 && !input; n--) {
+      input = form.querySelector(`[name="${CSS.escape(path.slice(0, n).join("."))}"]`);
+    }
     if (!input) continue;
     input.classList.add("invalid");
     const span = document.createElement("span");
     span.className = "field-error";
     span.textContent = reason;
-    input.closest("label, details").appendChild(span);
-    if (input === $("f-config")) input.closest("details").open = true;
+    input.closest("label, details, fieldset").appendChild(span);
+    const details = input.closest("details");
+    if (details) details.open = true;
   }
 }
 
@@ -402,9 +426,11 @@ async function launchPair() {
 
 async function loadPresets() {
   const presets = await api("/presets");
-  $("f-preset").replaceChildren(...presets.map((p) => new Option(
-    `${p.name} (${p.config.world.n_customers} customers, ${p.config.days} days)`, p.name)));
-  if (presets.some((p) => p.name === "paper")) $("f-preset").value = "paper";
+  for (const id of ["f-preset", "sf-preset"]) {
+    $(id).replaceChildren(...presets.map((p) => new Option(
+      `${p.name} (${p.config.world.n_customers} customers, ${p.config.days} days)`, p.name)));
+    if (presets.some((p) => p.name === "paper")) $(id).value = "paper";
+  }
 }
 
 // ---------- one run ----------
@@ -1052,13 +1078,664 @@ async function renderFindings(runs) {
   box.hidden = false;
 }
 
+// the study view: a promise of the open study's refresh (it polls while the study runs)
 function showView(name) {
   document.querySelectorAll(".tab").forEach((b) => b.classList.toggle("active", b.dataset.view === name));
   $("view-run").hidden = name !== "run";
   $("view-compare").hidden = name !== "compare";
+  $("view-study").hidden = name !== "study";
   writeHash();
   if (name === "compare") renderCompare().catch(report);
   else window.dispatchEvent(new Event("resize"));
+  if (name === "study") return refreshStudy();
+  clearTimeout(studyPoll); // a hidden study is not polled; showing it again refreshes it
+  return Promise.resolve();
+}
+
+// ---------- studies ----------
+
+const RESUMABLE = new Set(["failed", "cancelled", "interrupted"]);
+const POP_SYMBOLS = ["circle", "square", "diamond", "triangle-up", "cross"];
+const STUDY_CHARTS = ["study-fail-rate", "study-served", "study-first-failure"];
+
+// failures of background work on studies: an API error shows in the study's header
+function reportStudy(e) {
+  if (e instanceof ApiError) {
+    console.warn(e.message);
+    if (e.status !== 404) $("study-live").textContent = e.message;
+  } else {
+    console.error(e);
+  }
+}
+
+// sorted seeds as ranges: [0, 1, 2, 3, 9] → "0–3, 9"
+function seedRanges(seeds) {
+  const out = [];
+  let a = null;
+  let b = null;
+  const flush = () => { if (a != null) out.push(a === b ? `${a}` : `${a}–${b}`); };
+  for (const s of seeds) {
+    if (a != null && s === b + 1) { b = s; continue; }
+    flush();
+    a = s;
+    b = s;
+  }
+  flush();
+  return out.join(", ");
+}
+
+const worlds = (n) => count(n, "world");
+// as sim/study.py writes them: 2 significant digits, a rate in % with its interval
+const pval = (p) => (p == null ? "–" : String(Number(p.toPrecision(2))));
+const pct = (r, d = 0) => (r.rate == null ? "– (none decided)"
+  : `${(100 * r.rate).toFixed(d)} % [${(100 * r.lo).toFixed(d)}, ${(100 * r.hi).toFixed(d)}]`);
+const band = (b, d = 1) => (b.mean == null ? "–" : `${b.mean.toFixed(d)} [${b.lo.toFixed(d)}, ${b.hi.toFixed(d)}]`);
+const rgba = (rgb, a) => rgb.replace("rgb(", "rgba(").replace(")", `,${a})`);
+
+function duration(s) {
+  if (s < 90) return `${Math.round(s)} s`;
+  if (s < 90 * 60) return `${Math.round(s / 60)} min`;
+  return `${(s / 3600).toFixed(1)} h`;
+}
+
+async function refreshStudies() {
+  const page = await api("/studies?limit=50");
+  state.studies = page.items;
+  $("studies-total").textContent = `(${page.total})`;
+  const body = $("studies-table").querySelector("tbody");
+  body.replaceChildren(...page.items.map(studyRow));
+  if (page.total > page.items.length) {
+    const more = document.createElement("tr");
+    more.innerHTML = `<td colspan="5" class="muted">the newest ${page.items.length} of
+      ${page.total} studies; open an older one by its id: <code>#study-ID</code> in the address</td>`;
+    body.appendChild(more);
+  }
+  // the open study started or stopped elsewhere (resumed by the CLI, another tab): follow it
+  const cur = page.items.find((s) => s.id === state.studyId);
+  if (cur && state.study && cur.status !== state.study.status && !$("view-study").hidden) {
+    await refreshStudy();
+  }
+  return page.items;
+}
+
+function studyRow(s) {
+  const tr = document.createElement("tr");
+  tr.className = "study-row" + (s.id === state.studyId ? " selected" : "");
+  tr.dataset.studyId = s.id;
+  tr.dataset.status = s.status;
+  const sp = s.spec;
+  const p = s.progress;
+  const pct100 = Math.round(100 * p.fraction);
+  const failing = p.runs_failed > 0 || p.failed_vehicle_days > 0;
+  tr.innerHTML = `
+    <td>${s.id}</td>
+    <td title="seeds ${seedRanges(sp.seeds)} · P_E ${sp.p_e.join(", ")} · ${sp.replan.join(", ")}${sp.conditioned ? " · + conditioned" : ""}">${sp.preset}<span class="muted">
+      ${sp.seeds.length}×${sp.p_e.length}×${sp.replan.length}${sp.conditioned ? "×2" : ""}</span></td>
+    <td><span class="badge ${s.status}">${s.status}</span></td>
+    <td><div class="progress" title="runs ${p.runs_done}/${p.runs_total} stopped · days ${p.days_done}/${p.days_total}">
+      <span style="width:${pct100}%"></span><em>${p.runs_done}/${p.runs_total}</em></div></td>
+    <td class="fails ${failing ? "bad" : "muted"}" title="failed runs / failed vehicle-days so far">${p.runs_failed} / ${p.failed_vehicle_days}</td>`;
+  tr.addEventListener("click", () => openStudy(s.id).catch(reportStudy));
+  return tr;
+}
+
+async function openStudy(id) {
+  if (state.studyId !== id) {
+    state.studyId = id;
+    state.study = null;
+    state.studyRows = [];
+    state.studyThreshold = null;
+    state.studyDrawn = null;
+    state.studyEta = null;
+    $("study-live").textContent = "";
+    $("study-threshold").value = "";
+    $("study-threshold-error").hidden = true;
+  }
+  document.querySelectorAll("tr.study-row").forEach((tr) =>
+    tr.classList.toggle("selected", Number(tr.dataset.studyId) === id));
+  await showView("study"); // writes the address, loads the study, polls it while it runs
+}
+
+// one refresh at a time; a request arriving meanwhile runs once after it
+let studyRefreshing = null;
+function refreshStudy() {
+  if (studyRefreshing) { studyRefreshing.again = true; return studyRefreshing.promise; }
+  const ctl = { again: false };
+  ctl.promise = (async () => {
+    do {
+      ctl.again = false;
+      await loadStudy();
+    } while (ctl.again);
+  })().finally(() => { studyRefreshing = null; });
+  studyRefreshing = ctl;
+  return ctl.promise;
+}
+
+function showStudyEmpty(text = "Launch a study or pick one from the list.") {
+  $("study-empty").textContent = text;
+  $("study-empty").hidden = false;
+  $("study-info").hidden = true;
+  $("study-body").hidden = true;
+}
+
+let studyPoll = null;
+async function loadStudy() {
+  clearTimeout(studyPoll);
+  const id = state.studyId;
+  if (id == null) { showStudyEmpty(); return; }
+  const q = state.studyThreshold != null ? `?max_fail_rate=${encodeURIComponent(state.studyThreshold)}` : "";
+  let study;
+  let rows;
+  try {
+    [study, rows] = await Promise.all([api(`/studies/${id}${q}`), api(`/studies/${id}/runs`)]);
+  } catch (e) {
+    // gone (deleted elsewhere), or a link to an id no study can have (422)
+    if (e instanceof ApiError && [404, 422].includes(e.status) && id === state.studyId) {
+      state.studyId = null;
+      state.study = null;
+      writeHash();
+      showStudyEmpty(`Study #${id} does not exist (deleted?). Launch a study or pick one from the list.`);
+      document.querySelectorAll("tr.study-row.selected").forEach((tr) => tr.classList.remove("selected"));
+      return;
+    }
+    throw e;
+  }
+  if (id !== state.studyId) return;
+  const ended = state.study && state.study.status === "running" && study.status !== "running";
+  state.study = study;
+  state.studyRows = rows;
+  await renderStudy(study, rows);
+  if (ended) refreshStudies().catch(reportStudy);
+  if (study.status === "running" && !$("view-study").hidden && id === state.studyId) {
+    clearTimeout(studyPoll);
+    studyPoll = setTimeout(() => refreshStudy().catch(reportStudy), 2000);
+  }
+}
+
+// what the charts show: the study, the cells analysed, the risk threshold (tests wait on it)
+function studyKey(study) {
+  const s = study.stats || { runs_analysed: 0, max_fail_rate: null };
+  return `study-${study.id}-runs-${s.runs_analysed}`
+    + (s.max_fail_rate != null ? `-limit-${s.max_fail_rate}` : "");
+}
+
+function renderStudy(study, rows) {
+  $("study-empty").hidden = true;
+  $("study-info").hidden = false;
+  $("study-body").hidden = false;
+  renderStudyHead(study, rows);
+  renderStudyText(study.stats, rows);
+  renderStudyRuns(rows, study);
+  const key = studyKey(study);
+  const drawn = key + JSON.stringify(study.stats);
+  if (state.studyDrawn === drawn) return Promise.resolve(); // nothing new: no flicker, hover kept
+  state.studyDrawn = drawn;
+  return renderStudyCharts(study.stats, key);
+}
+
+function renderStudyHead(study, rows) {
+  const sp = study.spec;
+  const p = study.progress;
+  $("study-title").textContent = `Study #${study.id}`;
+  const badge = $("study-status");
+  badge.textContent = study.status;
+  badge.className = `badge ${study.status}`;
+  const perRun = p.runs_total ? Math.round(p.days_total / p.runs_total) : sp.days;
+  $("study-meta").textContent = `${sp.preset} · seeds ${seedRanges(sp.seeds)} (${worlds(sp.seeds.length)})`
+    + ` · P_E ${sp.p_e.join(", ")} · re-plan ${sp.replan.join(", ")} · ${count(perRun ?? 0, "day")} per run`
+    + (sp.conditioned ? " · populations all + conditioned" : "")
+    + (sp.max_fail_rate != null ? ` · max fail rate ${sp.max_fail_rate}` : "")
+    + (Object.keys(sp.config || {}).length ? ` · config ${JSON.stringify(sp.config)}` : "");
+  // failures first, in the header's largest type: failed runs, failed vehicle-days
+  const fr = p.runs_failed;
+  const fv = p.failed_vehicle_days;
+  const failingRuns = new Set(rows.filter((r) => r.failed_vehicle_days > 0).map((r) => r.run_id)).size;
+  const f = $("study-failures");
+  f.className = `study-failures ${fr || fv ? "bad" : "ok"}`;
+  f.dataset.failedRuns = fr;
+  f.dataset.failedVehicleDays = fv;
+  f.innerHTML = `<b>${count(fr, "failed run")}</b> · <b>${count(fv, "failed vehicle-day")}</b>`
+    + (fv ? ` in ${count(failingRuns, "run")}` : "") + " so far";
+  const frac = Math.round(100 * p.fraction);
+  $("study-bar").style.width = `${frac}%`;
+  $("study-bar-text").textContent = `${p.runs_done}/${p.runs_total} runs`;
+  let eta = "";
+  if (study.status === "running") {
+    const now = Date.now();
+    if (!state.studyEta || p.days_done < state.studyEta.d0) state.studyEta = { t0: now, d0: p.days_done };
+    const e = state.studyEta;
+    const perS = (p.days_done - e.d0) / Math.max(1e-3, (now - e.t0) / 1000);
+    eta = perS > 0 ? ` · ETA ≈ ${duration((p.days_total - p.days_done) / perS)}` : " · ETA: after the next day";
+  } else {
+    state.studyEta = null;
+  }
+  $("study-progress").textContent = `days ${p.days_done}/${p.days_total} · `
+    + `${p.runs_succeeded} succeeded, ${p.runs_active} active${eta}`;
+  $("study-cancel").hidden = study.status !== "running";
+  $("study-resume").hidden = !RESUMABLE.has(study.status);
+  $("study-json").href = `${API}/studies/${study.id}`;
+  const t = $("study-threshold");
+  if (document.activeElement !== t && state.studyThreshold == null) t.value = sp.max_fail_rate ?? "";
+  const s = study.stats;
+  $("study-stats-hint").textContent = !s ? ""
+    : `(${s.runs_analysed} of ${count(rows.length, "cell")} analysed${s.complete ? ", complete" : ": the runs that succeeded so far"})`;
+}
+
+function renderStudyText(stats, rows) {
+  const box = $("study-comparisons");
+  if (!stats || !stats.runs_analysed) {
+    const p = document.createElement("p");
+    p.className = "muted";
+    p.textContent = "No run of the study has succeeded yet: the statistics start with the first.";
+    box.replaceChildren(p);
+    return;
+  }
+  const failBy = stats.fail_by;
+  const [lo, hi] = stats.fast_days;
+  const out = [];
+  const li = (cls, text, data = {}) => {
+    const el = document.createElement("li");
+    el.className = cls;
+    el.textContent = text;
+    Object.assign(el.dataset, data);
+    return el;
+  };
+  for (const [pop, ps] of Object.entries(stats.populations)) {
+    const sec = document.createElement("section");
+    sec.className = "study-pop";
+    sec.dataset.population = pop;
+    const h = document.createElement("h4");
+    h.textContent = `population ${pop}: ${worlds(ps.n_worlds)}`;
+    // the cells in numbers: what the charts show, and the paper's "out of charge by day N"
+    const table = document.createElement("table");
+    table.className = "summary cells";
+    table.innerHTML = `<thead><tr><th>P<sub>E</sub></th><th>re-plan</th><th>worlds</th>
+      <th>served per day</th><th>served per run</th><th>failed vehicle-days</th>
+      <th>worlds failing</th><th>out of charge ≤ ${failBy} d</th></tr></thead>`;
+    const tb = document.createElement("tbody");
+    for (const [pe, byMode] of Object.entries(ps.cells)) {
+      for (const [mode, c] of Object.entries(byMode)) {
+        const tr = document.createElement("tr");
+        tr.dataset.pe = pe;
+        tr.dataset.replan = mode;
+        tr.innerHTML = `<td>${pe}</td><td>${mode}</td><td>${c.n_worlds}</td>
+          <td>${band(c.served_day_mean)}</td><td>${band(c.customers_served)}</td>
+          <td class="${c.fail_rate.k ? "bad" : ""}">${c.fail_rate.k} of ${c.fail_rate.n}: ${pct(c.fail_rate, 1)}</td>
+          <td>${c.worlds_failing.k} of ${c.worlds_failing.n}</td><td>${pct(c.fail)}</td>`;
+        tb.appendChild(tr);
+      }
+    }
+    table.appendChild(tb);
+    const comp = ps.comparisons;
+    const list = document.createElement("ul");
+    list.className = "comparisons";
+    for (const [mode, t] of Object.entries(comp.fail)) {
+      list.appendChild(li("", `out of charge ≤${failBy} d, P_E ${t.x} vs ${t.y}, ${mode}: only at `
+        + `${t.x} in ${worlds(t.x_only)}, only at ${t.y} in ${t.y_only}; p = ${pval(t.p)} `
+        + `(exact McNemar, ${worlds(t.n)})`, { kind: "fail", key: mode }));
+    }
+    for (const [mode, t] of Object.entries(comp.fast)) {
+      list.appendChild(li("", `Σ planned days ${lo}–${hi}, P_E ${t.x} vs ${t.y}, ${mode}: `
+        + `${fmt(t.mean_x)} vs ${fmt(t.mean_y)}; p = ${pval(t.p)} (Wilcoxon, ${worlds(t.n)}); `
+        + `${t.x} faster in ${pct(t.fast)}`, { kind: "fast", key: mode }));
+    }
+    for (const [pe, t] of Object.entries(comp.ondiv)) {
+      list.appendChild(li("", `failed vehicle-days per world, P_E ${pe}, ${t.x} vs ${t.y}: `
+        + `${fmt(t.mean_x, 2)} vs ${fmt(t.mean_y, 2)}; p = ${pval(t.p)} (Wilcoxon, ${worlds(t.n)}); `
+        + `fewer with ${t.x} in ${pct(t.ondiv)}`, { kind: "ondiv", key: pe }));
+    }
+    if (!list.children.length) {
+      list.appendChild(li("muted", "no paired comparison: it takes P_E 0.5 and 0.95 (per re-plan "
+        + "mode) or both re-plan modes (per P_E)"));
+    }
+    const rec = document.createElement("ul");
+    rec.className = "recommendation";
+    for (const [mode, r] of Object.entries(ps.recommendation)) {
+      rec.appendChild(li(r.p_e == null ? "bad" : "ok", r.statement, { mode }));
+    }
+    if (!rec.children.length) {
+      rec.appendChild(li("muted", "no recommendation: give a risk threshold (max fail rate)"));
+    }
+    const h5a = document.createElement("h5");
+    h5a.textContent = "paired by world";
+    const h5b = document.createElement("h5");
+    h5b.textContent = stats.max_fail_rate != null
+      ? `recommendation (max fail rate ${stats.max_fail_rate})` : "recommendation";
+    sec.append(h, table, h5a, list, h5b, rec);
+    out.push(sec);
+  }
+  box.replaceChildren(...out);
+}
+
+function renderStudyRuns(rows, study) {
+  // failed runs first, then the runs with failed vehicle-days (most first), then as stored
+  const rank = (r) => (r.status === "failed" ? 0 : r.failed_vehicle_days > 0 ? 1 : 2);
+  const sorted = rows.map((r, k) => [r, k])
+    .sort(([a, i], [b, j]) => rank(a) - rank(b) || b.failed_vehicle_days - a.failed_vehicle_days || i - j)
+    .map(([r]) => r);
+  const p = study.progress;
+  const perRun = p.runs_total ? Math.round(p.days_total / p.runs_total) : null;
+  const sum = (xs) => xs.reduce((a, x) => a + x, 0);
+  $("study-runs").querySelector("tbody").replaceChildren(...sorted.map((r) => {
+    const tr = document.createElement("tr");
+    tr.className = "study-run" + (rank(r) < 2 ? " failing" : "");
+    tr.dataset.runId = r.run_id;
+    tr.dataset.status = r.status;
+    tr.innerHTML = `<td><a class="link" href="#run-${r.run_id}">#${r.run_id}</a></td>
+      <td>${r.population}</td><td>${r.seed}</td><td>${r.p_e}</td><td>${r.replan}</td>
+      <td><span class="badge ${r.status}">${r.status}</span></td>
+      <td>${r.days_done}${perRun ? `/${perRun}` : ""}</td>
+      <td>${sum(r.served_per_day)} / ${sum(r.planned_per_day)}</td>
+      <td class="${r.failed_vehicle_days ? "bad" : ""}">${r.failed_vehicle_days}</td>
+      <td>${r.first_failure_day ?? "—"}</td><td>${r.unreachable_day1 ?? "—"}</td><td>${fmt(r.wall_s)}</td>`;
+    tr.addEventListener("click", (ev) => {
+      if (ev.target.closest("a")) return; // the link itself
+      location.hash = `#run-${r.run_id}`;
+    });
+    return tr;
+  }));
+  const runs = new Set(rows.map((r) => r.run_id)).size;
+  $("study-runs-hint").textContent = `(${count(rows.length, "cell")}`
+    + (runs !== rows.length ? ` on ${count(runs, "run")}: worlds left as drawn share their runs between the populations` : "")
+    + "; failed ones first; click one to open its run)";
+}
+
+// ----- the three charts (sim/figures/study.py drawn live) -----
+
+// independent panels in a grid, row 0 on top: plotly axis ids and domains; gaps in pixels
+function panels(rows, cols, width, height, gapX = 56, gapY = 64) {
+  const gx = Math.min(0.2, gapX / width);
+  const gy = Math.min(0.4, gapY / height);
+  const out = [];
+  for (let r = 0; r < rows; r++) {
+    for (let c = 0; c < cols; c++) {
+      const k = r * cols + c + 1;
+      const n = k === 1 ? "" : String(k);
+      out.push({ r, c, x: `x${n}`, y: `y${n}`, xaxis: `xaxis${n}`, yaxis: `yaxis${n}`,
+        xdom: [c / cols + (c > 0 ? gx / 2 : 0), (c + 1) / cols - (c < cols - 1 ? gx / 2 : 0)],
+        ydom: [1 - (r + 1) / rows + (r < rows - 1 ? gy / 2 : 0), 1 - r / rows - (r > 0 ? gy / 2 : 0)] });
+    }
+  }
+  return out;
+}
+
+function panelTitle(p, text) {
+  return { text, showarrow: false, xref: "paper", yref: "paper", x: (p.xdom[0] + p.xdom[1]) / 2,
+    y: p.ydom[1], xanchor: "center", yanchor: "bottom", font: { size: 12, color: "#374151" } };
+}
+
+function renderStudyCharts(stats, key) {
+  for (const id of STUDY_CHARTS) $(id).style.height = "";
+  if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
+    const text = "no run of the study has succeeded yet";
+    return Promise.all(STUDY_CHARTS.map((id) => placeholder(id, text, key)));
+  }
+  return Promise.all([drawFailRate(stats, key), drawServed(stats, key), drawFirstFailure(stats, key)]);
+}
+
+// (a) failed vehicle-days [%] per P_E (evenly spaced categories: the values crowd near 1),
+// Wilson 95 % bars; a line per re-plan mode (colour) and population (marker, dash), side by side
+function drawFailRate(stats, key) {
+  const pes = stats.p_e;
+  const modes = stats.replan;
+  const pops = Object.keys(stats.populations);
+  const lines = Math.max(1, modes.length * pops.length);
+  const width = Math.min(0.3 / lines, 0.12);
+  const traces = [];
+  pops.forEach((pop, j) => modes.forEach((mode, m) => {
+    const x = [];
+    const y = [];
+    const plus = [];
+    const minus = [];
+    const custom = [];
+    pes.forEach((pe, i) => {
+      const c = (stats.populations[pop].cells[pe] || {})[mode];
+      if (!c || c.fail_rate.rate == null) return;
+      const r = c.fail_rate;
+      x.push(i + (j * modes.length + m - (lines - 1) / 2) * width);
+      y.push(100 * r.rate);
+      plus.push(100 * (r.hi - r.rate));
+      minus.push(100 * (r.rate - r.lo));
+      custom.push([pe, r.k, r.n, 100 * r.lo, 100 * r.hi, c.n_worlds]);
+    });
+    if (!x.length) return;
+    const color = COLORS[m % COLORS.length];
+    traces.push({ type: "scatter", mode: "lines+markers", name: `${pop}, ${mode}`, x, y,
+      customdata: custom, meta: { population: pop, replan: mode },
+      line: { color, width: 2, dash: j === 0 ? "solid" : "dash" },
+      marker: { symbol: POP_SYMBOLS[j % POP_SYMBOLS.length], size: 8, color },
+      error_y: { type: "data", symmetric: false, array: plus, arrayminus: minus, color,
+        thickness: 1.4, width: 5 },
+      hovertemplate: "P_E %{customdata[0]}: %{y:.1f} % [%{customdata[3]:.1f}, %{customdata[4]:.1f}]"
+        + "<br>%{customdata[1]} of %{customdata[2]} vehicle-days, %{customdata[5]} worlds"
+        + `<extra>${pop}, ${mode}</extra>` });
+  }));
+  const limit = stats.max_fail_rate;
+  const shapes = limit == null ? [] : [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 100 * limit,
+    y1: 100 * limit, line: { color: "#111827", width: 1, dash: "dot" } }];
+  const annotations = limit == null ? [] : [{ text: `limit ${+(100 * limit).toPrecision(6)} %`,
+    xref: "paper", yref: "y", x: 1, y: 100 * limit, xanchor: "right", yanchor: "bottom",
+    showarrow: false, font: { size: 11, color: "#111827" } }];
+  const top = Math.max(100 * (limit ?? 0), ...traces.flatMap((t) => t.y.map((v, k) => v + t.error_y.array[k])));
+  return draw("study-fail-rate", traces, layout({
+    height: 320,
+    xaxis: axis("P_E", { tickmode: "array", tickvals: pes.map((_, i) => i), ticktext: pes,
+      range: [-0.5, Math.max(pes.length, 1) - 0.5] }),
+    yaxis: axis("failed vehicle-days [%]", { range: [0, Math.max(1, 1.08 * top)] }),
+    shapes, annotations,
+  }), key);
+}
+
+// (b) mean customers served per day (fleet) with the 95 % band: a panel per population
+// (rows) and re-plan mode (columns), a line per P_E
+function drawServed(stats, key) {
+  const pops = Object.keys(stats.populations);
+  const modes = stats.replan;
+  const pes = stats.p_e;
+  const height = 70 + 250 * pops.length;
+  const el = $("study-served");
+  el.style.height = `${height}px`;
+  const grid = panels(pops.length, modes.length, el.clientWidth || 700, height);
+  const traces = [];
+  const lay = { height, annotations: [], margin: { l: 60, r: 16, t: 28, b: 48 } };
+  const shown = new Set();
+  let days = 1;
+  for (const p of grid) {
+    const pop = pops[p.r];
+    const mode = modes[p.c];
+    lay[p.xaxis] = axis(p.r === pops.length - 1 ? "day" : "", { domain: p.xdom, anchor: p.y });
+    lay[p.yaxis] = axis(p.c === 0 ? (pops.length > 1 ? `${pop}: served` : "customers served (fleet)") : "",
+      { domain: p.ydom, anchor: p.x });
+    lay.annotations.push(panelTitle(p, `${pop}, ${mode}`));
+    let any = false;
+    pes.forEach((pe, i) => {
+      const c = (stats.populations[pop].cells[pe] || {})[mode];
+      if (!c) return;
+      const pts = c.served_per_day.map((b, d) => [d + 1, b]).filter(([, b]) => b.mean != null);
+      if (!pts.length) return;
+      any = true;
+      days = Math.max(days, pts.length);
+      const color = ramp(0.85 * (i / Math.max(pes.length - 1, 1)));
+      const x = pts.map(([d]) => d);
+      const meta = { population: pop, replan: mode, p_e: pe };
+      const common = { type: "scatter", x, xaxis: p.x, yaxis: p.y, legendgroup: `pe-${pe}` };
+      traces.push({ ...common, mode: "lines", name: `${pop}, ${mode}, P_E ${pe}: 95 % low`,
+        y: pts.map(([, b]) => b.lo), line: { width: 0, color }, showlegend: false,
+        hoverinfo: "skip", meta: { ...meta, role: "lo" } });
+      traces.push({ ...common, mode: "lines", name: `${pop}, ${mode}, P_E ${pe}: 95 % high`,
+        y: pts.map(([, b]) => b.hi), line: { width: 0, color }, fill: "tonexty",
+        fillcolor: rgba(color, 0.18), showlegend: false, hoverinfo: "skip",
+        meta: { ...meta, role: "hi" } });
+      traces.push({ ...common, mode: "lines+markers", name: `P_E ${pe}`, y: pts.map(([, b]) => b.mean),
+        line: { color, width: 2 }, marker: { size: 6, color }, showlegend: !shown.has(pe),
+        meta: { ...meta, role: "mean" },
+        customdata: pts.map(([, b]) => [b.lo, b.hi, b.n]),
+        hovertemplate: `P_E ${pe}, day %{x}: %{y:.1f} [%{customdata[0]:.1f}, %{customdata[1]:.1f}]`
+          + `<br>mean of %{customdata[2]} worlds<extra>${pop}, ${mode}</extra>` });
+      shown.add(pe);
+    });
+    if (!any) {
+      lay.annotations.push({ text: "no served counts", showarrow: false, xref: "paper", yref: "paper",
+        x: (p.xdom[0] + p.xdom[1]) / 2, y: (p.ydom[0] + p.ydom[1]) / 2, font: { color: "#6b7488" } });
+    }
+  }
+  for (const p of grid) lay[p.xaxis].dtick = days > 25 ? undefined : 1;
+  return draw("study-served", traces, layout(lay), key);
+}
+
+// (c) worlds by the first day a vehicle failed: a histogram per P_E (rows) and population
+// and re-plan mode (columns), the worlds without any failure counted in each panel
+function drawFirstFailure(stats, key) {
+  const pops = Object.keys(stats.populations);
+  const modes = stats.replan;
+  const pes = stats.p_e;
+  const cols = pops.flatMap((pop) => modes.map((mode) => [pop, mode]));
+  const cells = pes.flatMap((pe) => cols.map(([pop, mode]) => (stats.populations[pop].cells[pe] || {})[mode]))
+    .filter(Boolean);
+  const days = Math.max(1, ...cells.map((c) => c.planned_per_day.length));
+  const top = Math.max(1, ...cells.flatMap((c) => Object.values(c.first_failure_day.days)));
+  const height = 60 + 150 * pes.length;
+  const el = $("study-first-failure");
+  el.style.height = `${height}px`;
+  const grid = panels(pes.length, cols.length, el.clientWidth || 1200, height, 56, 44);
+  const traces = [];
+  const lay = { height, annotations: [], showlegend: false, bargap: 0.2,
+    margin: { l: 70, r: 16, t: 28, b: 48 } };
+  for (const p of grid) {
+    const pe = pes[p.r];
+    const [pop, mode] = cols[p.c];
+    lay[p.xaxis] = axis(p.r === pes.length - 1 ? "first day a vehicle failed" : "", { domain: p.xdom,
+      anchor: p.y, range: [0.4, days + 0.6], ...(days <= 25 ? { dtick: 1 } : {}) });
+    lay[p.yaxis] = axis(p.c === 0 ? `P<sub>E</sub> ${pe}<br>worlds` : "", { domain: p.ydom, anchor: p.x,
+      range: [0, 1.3 * top], ...(top <= 10 ? { dtick: 1 } : {}) });
+    if (p.r === 0) lay.annotations.push(panelTitle(p, `${pop}, ${mode}`));
+    const c = (stats.populations[pop].cells[pe] || {})[mode];
+    const mid = (p.xdom[0] + p.xdom[1]) / 2;
+    if (!c) {
+      lay.annotations.push({ text: "not in the study", showarrow: false, xref: "paper", yref: "paper",
+        x: mid, y: (p.ydom[0] + p.ydom[1]) / 2, font: { color: "#6b7488" } });
+      continue;
+    }
+    const hist = c.first_failure_day;
+    const ds = Object.keys(hist.days).map(Number).sort((a, b) => a - b);
+    traces.push({ type: "bar", name: `${pop}, ${mode}, P_E ${pe}`, x: ds, y: ds.map((d) => hist.days[String(d)]),
+      xaxis: p.x, yaxis: p.y, marker: { color: COLORS[modes.indexOf(mode) % COLORS.length] },
+      meta: { population: pop, replan: mode, p_e: pe, none: hist.none, n_worlds: c.n_worlds },
+      hovertemplate: `P_E ${pe}: %{y} world(s) first failed on day %{x}<extra>${pop}, ${mode}</extra>` });
+    lay.annotations.push({ text: `no failure: ${hist.none} of ${worlds(c.n_worlds)}`, showarrow: false,
+      xref: "paper", yref: "paper", x: p.xdom[1], y: p.ydom[1], xanchor: "right", yanchor: "top",
+      font: { size: 11, color: hist.none === c.n_worlds ? "#15803d" : "#374151" },
+      bgcolor: "rgba(255,255,255,0.85)" });
+  }
+  return draw("study-first-failure", traces, layout(lay), key);
+}
+
+// ----- launch, cancel, resume, delete -----
+
+function studyBody() {
+  const v = (id) => $(id).value.trim();
+  const num = (id) => (v(id) === "" ? undefined : Number(v(id)));
+  // a P_E the browser cannot read goes as null: the API names it (p_e.1: a valid number)
+  const pes = v("sf-p_e") === "" ? undefined
+    : v("sf-p_e").split(/[\s,;]+/).filter(Boolean).map((x) => (Number.isFinite(Number(x)) ? Number(x) : null));
+  const replan = ["never", "on_divergence"].filter((m) => $(`sf-replan-${m}`).checked);
+  return { preset: v("sf-preset") || undefined, seeds: v("sf-seeds") === "" ? undefined : v("sf-seeds"),
+    p_e: pes, replan, days: num("sf-days"), conditioned: $("sf-conditioned").checked,
+    max_fail_rate: num("sf-max_fail_rate") };
+}
+
+async function submitStudy(ev) {
+  ev.preventDefault();
+  clearFormErrors("study-form", "sf-error");
+  const btn = $("sf-submit");
+  btn.disabled = true;
+  try {
+    const body = studyBody();
+    const { status, body: study } = await request("/studies", { method: "POST", body: JSON.stringify(body) });
+    await refreshStudies();
+    schedulePoll();
+    await openStudy(study.id);
+    if (status === 200) {
+      // the same spec is the stored study; its threshold is the stored one unless asked anew
+      let note = `Study #${study.id} has this spec already: opened as stored (resume it to run what stopped short)`;
+      const want = body.max_fail_rate ?? null;
+      if (want != null && want !== study.spec.max_fail_rate) {
+        $("study-threshold").value = want;
+        await applyThreshold();
+        note += `; the recommendation uses max fail rate ${want} here (stored: ${study.spec.max_fail_rate ?? "none"})`;
+      }
+      $("study-live").textContent = note;
+    }
+  } catch (e) {
+    if (e instanceof ApiError) showFormErrors(e.message, e.body && e.body.errors, "study-form", "sf-error");
+    else showFormErrors(String(e), [], "study-form", "sf-error");
+  } finally {
+    btn.disabled = false;
+  }
+}
+
+// the recommendation under another risk threshold (GET /studies/{id}?max_fail_rate=): the
+// API checks the value; empty goes back to the study's own
+async function applyThreshold() {
+  const id = state.studyId;
+  const v = $("study-threshold").value.trim();
+  const err = $("study-threshold-error");
+  err.hidden = true;
+  $("study-threshold").classList.remove("invalid");
+  if (v !== "") {
+    try {
+      await api(`/studies/${id}?max_fail_rate=${encodeURIComponent(v)}`);
+    } catch (e) {
+      if (!(e instanceof ApiError)) throw e;
+      err.textContent = e.body && e.body.errors ? e.body.errors.map((x) => x.reason).join("; ") : e.message;
+      err.hidden = false;
+      $("study-threshold").classList.add("invalid");
+      return;
+    }
+  }
+  if (id !== state.studyId) return;
+  state.studyThreshold = v === "" ? null : v;
+  await refreshStudy();
+}
+
+async function studyAction(action) {
+  const id = state.studyId;
+  try {
+    await api(`/studies/${id}/${action}`, { method: "POST" });
+    $("study-live").textContent = action === "cancel"
+      ? "cancel requested: queued runs stop at once, running ones at the end of their current day"
+      : "resume requested: the runs that stopped short are queued again, from their last stored day";
+  } catch (e) {
+    if (!(e instanceof ApiError)) throw e;
+    $("study-live").textContent = `${action} study #${id}: ${e.message}`;
+  }
+  await Promise.all([refreshStudy(), refreshStudies(), refreshRuns()]);
+  schedulePoll();
+}
+
+async function deleteStudy() {
+  const id = state.studyId;
+  const study = state.study;
+  const runIds = new Set(state.studyRows.map((r) => r.run_id));
+  const what = study ? ` and its ${count(study.progress.runs_total, "run")}` : "";
+  if (!confirm(`Delete study #${id}${what} with all their stored history?`)) return;
+  try {
+    await api(`/studies/${id}`, { method: "DELETE" });
+  } catch (e) {
+    if (!(e instanceof ApiError)) throw e;
+    $("study-live").textContent = `delete study #${id}: ${e.message}`; // 409 while runs are active
+    return;
+  }
+  clearTimeout(studyPoll);
+  state.studyId = null;
+  state.study = null;
+  state.studyRows = [];
+  showStudyEmpty(`Study #${id} deleted.`);
+  writeHash();
+  for (const rid of runIds) state.compare.delete(rid);
+  await refreshStudies();
+  await refreshRuns();
+  if (runIds.has(state.runId)) await refreshRun(); // the open run was one of them: say it is gone
 }
 
 // ---------- wiring ----------
@@ -1080,7 +1757,22 @@ async function main() {
     $("f-replan").value = src.replan;
   });
   $("f-pair").addEventListener("click", () => launchPair().catch(report));
-  document.querySelectorAll(".tab").forEach((b) => b.addEventListener("click", () => showView(b.dataset.view)));
+  document.querySelectorAll(".tab").forEach((b) => b.addEventListener("click", () => {
+    // a page opened on a study has no run open yet: the Run tab opens the newest one
+    if (b.dataset.view === "run" && state.runId == null && state.runs.length) {
+      openRun(state.runs[0].id).catch(report);
+      return;
+    }
+    showView(b.dataset.view).catch(reportStudy);
+  }));
+  $("study-form").addEventListener("submit", (ev) => submitStudy(ev).catch(reportStudy));
+  $("study-cancel").addEventListener("click", () => studyAction("cancel").catch(reportStudy));
+  $("study-resume").addEventListener("click", () => studyAction("resume").catch(reportStudy));
+  $("study-delete").addEventListener("click", () => deleteStudy().catch(reportStudy));
+  $("study-threshold-apply").addEventListener("click", () => applyThreshold().catch(reportStudy));
+  $("study-threshold").addEventListener("keydown", (ev) => {
+    if (ev.key === "Enter") applyThreshold().catch(reportStudy);
+  });
   const redrawDay = debounce(() => {
     renderDayCharts().catch(report);
     renderPerDay().catch(report);
@@ -1134,13 +1826,20 @@ async function main() {
   const linked = parseHash();
   if (linked.compare) state.compare = new Set(linked.compare); // ticked as the list is drawn
   const runs = await refreshRuns();
+  await refreshStudies();
   schedulePoll();
   await comparedRuns(); // drops the deleted ones
-  // the linked run, even if older than the listed newest ones (openRun fetches it by id)
-  const pick = linked.run || (runs[0] && runs[0].id);
-  if (pick) await openRun(pick);
-  if (linked.view === "compare") showView("compare");
-  else writeHash();
+  if (linked.study) {
+    // "#study-ID": the study view (a run is opened when asked for: the Run tab, a row's link)
+    if (linked.run) await openRun(linked.run);
+    await openStudy(linked.study);
+  } else {
+    // the linked run, even if older than the listed newest ones (openRun fetches it by id)
+    const pick = linked.run || (runs[0] && runs[0].id);
+    if (pick) await openRun(pick);
+    if (linked.view === "compare") showView("compare");
+    else writeHash();
+  }
   document.body.dataset.ready = "1";
 }
 
@@ -1153,12 +1852,14 @@ window.addEventListener("hashchange", () => {
     syncTicks();
   }
   if (linked.run) openRun(linked.run).catch(report); // shows the run view
+  if (linked.study) { openStudy(linked.study).catch(reportStudy); return; } // the study view
   // Compare open and no run named: it stays open, redrawn on the new selection
   if (linked.view === "compare" || (!linked.run && !$("view-compare").hidden)) showView("compare");
   else writeHash();
 });
 
-window.hierctl = { state, openRun, refreshRuns, renderCompare, showView };
+window.hierctl = { state, openRun, refreshRuns, renderCompare, showView, openStudy, refreshStudies,
+  refreshStudy, renderStudy };
 main().catch((e) => {
   console.error(e);
   document.body.dataset.ready = "error";
