@@ -5,7 +5,7 @@ times a path longer than the line by a length growing with the turn at departure
 0's), and the bang-bang minimum time d/V + V/a plus a turn share; chargers follow the
 world's charging rule (planners.charging); a stretch whose energy exceeds the SOC strands
 the vehicle. Used to scan the world's free choices before confirming with the real engine
-(bench/bench_paper.py). Not a substitute for the engine: times and failures are approximate.
+(`hierctl study`). Not a substitute for the engine: times and failures are approximate.
 
 Run: .venv/bin/python -m bench.calibrate_surrogate GRID LIMIT [SEEDS] [KEY=VALUE ...]
 (further WorldConfig overrides, e.g. reserve=1 energy_prior_factor=1.0 charging=plan_time)

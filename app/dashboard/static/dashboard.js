@@ -1466,6 +1466,9 @@ function panelTitle(p, text) {
 
 function renderStudyCharts(stats, key) {
   for (const id of STUDY_CHARTS) $(id).style.height = "";
+  // one population: failure rate and served side by side; more: each over the full width
+  const wide = Boolean(stats && Object.keys(stats.populations).length > 1);
+  for (const id of ["study-fail-rate", "study-served"]) $(id).closest("figure").classList.toggle("wide", wide);
   if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
     const text = "no run of the study has succeeded yet";
     return Promise.all(STUDY_CHARTS.map((id) => placeholder(id, text, key)));
@@ -1519,7 +1522,7 @@ function drawFailRate(stats, key) {
   const top = Math.max(100 * (limit ?? 0), ...traces.flatMap((t) => t.y.map((v, k) => v + t.error_y.array[k])));
   return draw("study-fail-rate", traces, layout({
     height: 320,
-    xaxis: axis("P_E", { tickmode: "array", tickvals: pes.map((_, i) => i), ticktext: pes,
+    xaxis: axis("P<sub>E</sub>", { tickmode: "array", tickvals: pes.map((_, i) => i), ticktext: pes,
       range: [-0.5, Math.max(pes.length, 1) - 0.5] }),
     yaxis: axis("failed vehicle-days [%]", { range: [0, Math.max(1, 1.08 * top)] }),
     shapes, annotations,
@@ -1544,7 +1547,7 @@ function drawServed(stats, key) {
     const pop = pops[p.r];
     const mode = modes[p.c];
     lay[p.xaxis] = axis(p.r === pops.length - 1 ? "day" : "", { domain: p.xdom, anchor: p.y });
-    lay[p.yaxis] = axis(p.c === 0 ? (pops.length > 1 ? `${pop}: served` : "customers served (fleet)") : "",
+    lay[p.yaxis] = axis(p.c === 0 ? `${pops.length > 1 ? `${pop}: ` : ""}customers served (fleet)` : "",
       { domain: p.ydom, anchor: p.x });
     lay.annotations.push(panelTitle(p, `${pop}, ${mode}`));
     let any = false;
@@ -1566,7 +1569,7 @@ function drawServed(stats, key) {
         y: pts.map(([, b]) => b.hi), line: { width: 0, color }, fill: "tonexty",
         fillcolor: rgba(color, 0.18), showlegend: false, hoverinfo: "skip",
         meta: { ...meta, role: "hi" } });
-      traces.push({ ...common, mode: "lines+markers", name: `P_E ${pe}`, y: pts.map(([, b]) => b.mean),
+      traces.push({ ...common, mode: "lines+markers", name: `P<sub>E</sub> ${pe}`, y: pts.map(([, b]) => b.mean),
         line: { color, width: 2 }, marker: { size: 6, color }, showlegend: !shown.has(pe),
         meta: { ...meta, role: "mean" },
         customdata: pts.map(([, b]) => [b.lo, b.hi, b.n]),
