@@ -1323,7 +1323,7 @@ function renderStudyHead(study, rows) {
 
 function renderStudyText(stats, rows) {
   const box = $("study-comparisons");
-  if (!stats || !stats.runs_analysed) {
+  if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
     const p = document.createElement("p");
     p.className = "muted";
     p.textContent = "No run of the study has succeeded yet: the statistics start with the first.";
@@ -1459,6 +1459,14 @@ function panels(rows, cols, width, height, gapX = 56, gapY = 64) {
   return out;
 }
 
+// Plotly.react into another grid of subplots (a P_E or a population more as runs succeed)
+// draws NaN paths for the axes it adds: a chart whose grid changes is drawn afresh
+function freshGrid(el, grid) {
+  if (el.dataset.grid === grid) return;
+  if (el.dataset.grid !== undefined || el.data) Plotly.purge(el);
+  el.dataset.grid = grid;
+}
+
 function panelTitle(p, text) {
   return { text, showarrow: false, xref: "paper", yref: "paper", x: (p.xdom[0] + p.xdom[1]) / 2,
     y: p.ydom[1], xanchor: "center", yanchor: "bottom", font: { size: 12, color: "#374151" } };
@@ -1471,6 +1479,7 @@ function renderStudyCharts(stats, key) {
   for (const id of ["study-fail-rate", "study-served"]) $(id).closest("figure").classList.toggle("wide", wide);
   if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
     const text = "no run of the study has succeeded yet";
+    for (const id of STUDY_CHARTS) freshGrid($(id), "none");
     return Promise.all(STUDY_CHARTS.map((id) => placeholder(id, text, key)));
   }
   return Promise.all([drawFailRate(stats, key), drawServed(stats, key), drawFirstFailure(stats, key)]);
@@ -1538,6 +1547,7 @@ function drawServed(stats, key) {
   const height = 70 + 250 * pops.length;
   const el = $("study-served");
   el.style.height = `${height}px`;
+  freshGrid(el, `${pops.length}x${modes.length}`);
   const grid = panels(pops.length, modes.length, el.clientWidth || 700, height);
   const traces = [];
   const lay = { height, annotations: [], margin: { l: 60, r: 16, t: 28, b: 48 } };
@@ -1600,6 +1610,7 @@ function drawFirstFailure(stats, key) {
   const height = 60 + 150 * pes.length;
   const el = $("study-first-failure");
   el.style.height = `${height}px`;
+  freshGrid(el, `${pes.length}x${cols.length}`);
   const grid = panels(pes.length, cols.length, el.clientWidth || 1200, height, 56, 44);
   const traces = [];
   const lay = { height, annotations: [], showlegend: false, bargap: 0.2,
