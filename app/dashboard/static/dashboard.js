@@ -120,7 +120,8 @@ function dayBand(day) {
 // viridis-like ramp for "over the days" colouring
 const RAMP = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
 function ramp(f) {
-  const x = Math.min(1, Math.max(0, f)) * (RAMP.length - 1);
+  // NaN when the days and the edges were read on either side of a day's commit
+  const x = (Number.isFinite(f) ? Math.min(1, Math.max(0, f)) : 1) * (RAMP.length - 1);
   const k = Math.min(RAMP.length - 2, Math.floor(x));
   const u = x - k;
   const c = RAMP[k].map((a, n) => Math.round(a + (RAMP[k + 1][n] - a) * u));
