@@ -13,6 +13,7 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+import dask
 from distributed import Client, LocalCluster, WorkerPlugin
 
 
@@ -27,6 +28,20 @@ class _Nice(WorkerPlugin):
             os.nice(self.nice)
 
 
+class _NoProfiler(WorkerPlugin):
+    """Stop Dask's statistical profiler on a worker: it samples the running task's stack every
+    10 ms, which cost a 20-day run 15-25 % of its wall time (docs/benchmarks.md, cluster)."""
+
+    def setup(self, worker: object) -> None:
+        for name in ("profile", "profile-cycle"):
+            callback = getattr(worker, "periodic_callbacks", {}).pop(name, None)
+            if callback is not None:
+                callback.stop()
+
+
+NO_PROFILER = {"distributed.worker.profile.enabled": False}
+
+
 def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     """A ``LocalCluster`` of ``workers`` processes with one thread each, on loopback only.
 
@@ -36,14 +51,15 @@ def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     """
     if workers < 1:
         raise ValueError(f"workers: need at least 1, got {workers}")
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.WARNING,
-    )
+    with dask.config.set(NO_PROFILER):  # the nannies pass it on to every worker they start
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.WARNING,
+        )
     if nice:  # on every worker, also those its nannies start later
         with Client(cluster) as client:
             client.register_plugin(_Nice(nice), name="hierctl-nice")
@@ -61,6 +77,9 @@ def connect(
     if scheduler:
         client = Client(scheduler, timeout=timeout)
         try:
+            # on every worker, also later ones (a worker started with
+            # DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False never starts it)
+            client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
             yield client
         finally:
             client.close()

@@ -336,8 +336,8 @@ def study_stats(
     runs = study_runs(session, study.id)
     n_cells = session.scalar(select(func.count()).where(StudyRunRow.study_id == study.id))
     stats = {
-        "complete": len(runs) == n_cells,
-        "runs_analysed": len(runs),
+        "complete": len(runs) == n_cells,  # cells, not runs: a shared run fills two
+        "cells_analysed": len(runs),
         **analyse(runs, max_fail_rate=limit),
     }
     _STATS_CACHE[key] = stats

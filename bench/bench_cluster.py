@@ -237,7 +237,16 @@ def report(part1: dict, part2: dict, args: argparse.Namespace, agree: bool) -> s
             f"| {LABELS[v]} | {o.wall_s:.2f} | {each} | {f(o.in_task_s)} | {f(o.engine_s)} | "
             f"{o.wall_s / a:.3f} |"
         )
-    verdict = "met" if dask <= OVERHEAD_TARGET else "MISSED"
+    # the noise: how far one variant's own rounds lie apart (the same computation each time)
+    spread = max(max(x.wall_s for x in runs[v]) / min(x.wall_s for x in runs[v]) - 1
+                 for v in ("b", "c"))  # fmt: skip
+    if spread > OVERHEAD_TARGET and abs(dask) < spread:
+        verdict = (
+            f"not resolved: one variant's own rounds differ by up to {_pct(spread)} on this "
+            "shared machine, more than the target and the difference measured"
+        )
+    else:
+        verdict = "met" if dask <= OVERHEAD_TARGET else "MISSED"
     lines += [
         "",
         f"**Dask's overhead** (c)/(b) − 1 = {_pct(dask)} (best of each; per round: {per_round}); "

@@ -113,8 +113,9 @@ class StudyOut(BaseModel):
     created_at: UTCTimestamp
     stats: dict[str, Any] | None = Field(
         None,
-        description="The statistics (sim.study.analyse) over the succeeded runs so far; "
-        "'complete' says whether every run has succeeded.",
+        description="The statistics (sim.study.analyse) over the cells whose run succeeded "
+        "so far ('cells_analysed'; a run shared by both populations fills two cells); "
+        "'complete': every cell's run has.",
     )
 
 

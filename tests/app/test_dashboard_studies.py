@@ -25,7 +25,7 @@ SPEC = {"preset": "small", "seeds": "0-1", "p_e": [0.5, 0.95], "replan": ["never
 
 def key_of(stats: dict, sid: int) -> str:
     """The chart key the page writes for these statistics (data-rendered)."""
-    key = f"study-{sid}-runs-{stats['runs_analysed']}"
+    key = f"study-{sid}-runs-{stats['cells_analysed']}"
     return key if stats["max_fail_rate"] is None else f"{key}-limit-{stats['max_fail_rate']:g}"
 
 
@@ -252,7 +252,7 @@ def test_the_three_charts_and_the_text_show_the_apis_statistics(launched, server
     pg, sid = launched["page"], launched["id"]
     with api(server) as c:
         stats = c.get(f"/studies/{sid}").json()["stats"]
-    assert stats["complete"] and stats["runs_analysed"] == 4
+    assert stats["complete"] and stats["cells_analysed"] == 4
     check_charts(pg, stats, key_of(stats, sid))
     check_text(pg, stats)
     assert not pg.errors, pg.errors
@@ -402,7 +402,7 @@ def _fake_study(stats: dict, analysed: int) -> dict:
             "fraction": 1.0,
         },
         "created_at": "2026-01-01T00:00:00+00:00",
-        "stats": {"complete": True, "runs_analysed": analysed, **stats},
+        "stats": {"complete": True, "cells_analysed": analysed, **stats},
     }
 
 

@@ -155,7 +155,7 @@ def test_statistics_are_computed_from_the_stored_days(factory) -> None:
                 select(DayRow).where(DayRow.run_id == r).order_by(DayRow.day))]
             for r in ids
         }  # fmt: skip
-    assert not stats["complete"] and stats["runs_analysed"] == 3
+    assert not stats["complete"] and stats["cells_analysed"] == 3
     by_run = {row["run_id"]: row for row in table}
     assert [by_run[r]["served_per_day"] for r in ids] == [served[r] for r in ids]
     assert by_run[ids[3]]["status"] == "queued" and by_run[ids[3]]["served_per_day"] == []

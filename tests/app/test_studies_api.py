@@ -33,7 +33,7 @@ def test_a_study_runs_and_serves_its_statistics(server) -> None:
         assert study["status"] == "succeeded", study
         assert study["progress"]["days_done"] == 8 and study["progress"]["runs_succeeded"] == 4
         stats = study["stats"]
-        assert stats["complete"] and stats["runs_analysed"] == 4
+        assert stats["complete"] and stats["cells_analysed"] == 4
         rows = c.get(f"/studies/{sid}/runs").json()
         assert len(rows) == 4 and all(len(row["served_per_day"]) == 2 for row in rows)
         for row in rows:  # the study's runs are ordinary runs

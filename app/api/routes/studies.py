@@ -29,7 +29,7 @@ def create_study(body: StudyCreate, response: Response, db: Db, settings: Cfg) -
     response.headers["Location"] = f"/api/v1/studies/{study.id}"
     if not new:
         response.status_code = 200
-    return ops.study_out(db, study, with_stats=not new)
+    return ops.study_out(db, study)
 
 
 @router.get("", response_model=StudyPage, summary="List studies, newest first")

@@ -1255,8 +1255,8 @@ async function loadStudy() {
 
 // what the charts show: the study, the cells analysed, the risk threshold (tests wait on it)
 function studyKey(study) {
-  const s = study.stats || { runs_analysed: 0, max_fail_rate: null };
-  return `study-${study.id}-runs-${s.runs_analysed}`
+  const s = study.stats || { cells_analysed: 0, max_fail_rate: null };
+  return `study-${study.id}-runs-${s.cells_analysed}`
     + (s.max_fail_rate != null ? `-limit-${s.max_fail_rate}` : "");
 }
 
@@ -1319,12 +1319,12 @@ function renderStudyHead(study, rows) {
   if (document.activeElement !== t && state.studyThreshold == null) t.value = sp.max_fail_rate ?? "";
   const s = study.stats;
   $("study-stats-hint").textContent = !s ? ""
-    : `(${s.runs_analysed} of ${count(rows.length, "cell")} analysed${s.complete ? ", complete" : ": the runs that succeeded so far"})`;
+    : `(${s.cells_analysed} of ${count(rows.length, "cell")} analysed${s.complete ? ", complete" : ": the runs that succeeded so far"})`;
 }
 
 function renderStudyText(stats, rows) {
   const box = $("study-comparisons");
-  if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
+  if (!stats || !stats.cells_analysed || !Object.keys(stats.populations).length) {
     const p = document.createElement("p");
     p.className = "muted";
     p.textContent = "No run of the study has succeeded yet: the statistics start with the first.";
@@ -1478,7 +1478,7 @@ function renderStudyCharts(stats, key) {
   // one population: failure rate and served side by side; more: each over the full width
   const wide = Boolean(stats && Object.keys(stats.populations).length > 1);
   for (const id of ["study-fail-rate", "study-served"]) $(id).closest("figure").classList.toggle("wide", wide);
-  if (!stats || !stats.runs_analysed || !Object.keys(stats.populations).length) {
+  if (!stats || !stats.cells_analysed || !Object.keys(stats.populations).length) {
     const text = "no run of the study has succeeded yet";
     for (const id of STUDY_CHARTS) freshGrid($(id), "none");
     return Promise.all(STUDY_CHARTS.map((id) => placeholder(id, text, key)));
