@@ -109,15 +109,17 @@ class Supervisor:
             return True
         return False
 
-    def submit(self, run_id: int, generation: int, attempt: int) -> None:
-        """Hand the run, queued as (``generation``, ``attempt``), to the cluster (once)."""
+    def submit(self, run_id: int, generation: int, attempt: int, priority: int = 0) -> None:
+        """Hand the run, queued as (``generation``, ``attempt``), to the cluster (once).
+        A take-over gets ``priority`` 1: a run that lost its worker goes before the queued
+        runs not yet started (Dask runs equal priorities in submission order)."""
         key = task_key(run_id, generation, attempt)
         with self._lock:
             if key in self.futures or not self.connected():
                 return
             future = self.client.submit(
                 execute_run, run_id, self.url, generation, attempt, self.lease_s,
-                self.busy_timeout_ms, self.attempts, key=key, pure=False,
+                self.busy_timeout_ms, self.attempts, key=key, pure=False, priority=priority,
             )  # fmt: skip
             fire_and_forget(future)
             self.futures[key] = (run_id, future)
@@ -157,7 +159,7 @@ class Supervisor:
                 self._stop_hung(r.id, r.claim, r.worker, r.first_day + r.days_done)
             elif lease_expired(r.lease_expires_at, now):
                 if self.connected():
-                    self.submit(r.id, r.generation, r.attempt)
+                    self.submit(r.id, r.generation, r.attempt, priority=1)
                     continue
                 with self.factory.begin() as s:
                     error = "its worker was lost while the Dask scheduler was unreachable"
