@@ -57,15 +57,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             stack.enter_context,
             connect(settings.scheduler, settings.run_workers, settings.run_worker_nice),
         )
-        app.state.supervisor = supervisor = Supervisor(
-            client,
-            factory,
-            url,
-            lease_s=settings.lease_s,
-            day_timeout_s=settings.day_timeout_s,
-            attempts=settings.run_attempts,
-            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
-            scheduler=settings.scheduler,
+        app.state.supervisor = supervisor = Supervisor.of_settings(
+            client, factory, url, settings, scheduler=settings.scheduler
         )
         supervisor.start()
         try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import threading
 from datetime import timedelta
+from typing import TYPE_CHECKING, Any
 
 from distributed import Client, Future, fire_and_forget
 from sqlalchemy import select
@@ -15,6 +16,9 @@ from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
 from app.lifecycle import ACTIVE, RunStatus, lease_expired, transition
 from app.runner import ATTEMPTS, LEASE_S, execute_run
+
+if TYPE_CHECKING:
+    from app.settings import Settings
 
 log = logging.getLogger("hierctl.supervisor")
 
@@ -68,6 +72,16 @@ class Supervisor:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+
+    @classmethod
+    def of_settings(
+        cls, client: Client, factory: sessionmaker[Session], url: str, settings: Settings, **kw: Any
+    ) -> Supervisor:
+        """A supervisor with the service settings' lease, attempts and timeouts."""
+        return cls(
+            client, factory, url, lease_s=settings.lease_s, day_timeout_s=settings.day_timeout_s,
+            attempts=settings.run_attempts, busy_timeout_ms=settings.sqlite_busy_timeout_ms, **kw,
+        )  # fmt: skip
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._watch, name="run-supervisor", daemon=True)

@@ -29,23 +29,12 @@ LABEL = {
 }
 
 
-def pct(rate: dict[str, Any]) -> str:
+def pct(rate: dict[str, Any], digits: int = 0) -> str:
     """A Wilson rate as '47 % [30, 64] (14/30)'; '–' when no world decides it."""
     if not rate["n"]:
         return "–"
-    return (
-        f"{100 * rate['rate']:.0f} % [{100 * rate['lo']:.0f}, {100 * rate['hi']:.0f}] "
-        f"({rate['k']}/{rate['n']})"
-    )
-
-
-def pct_fine(rate: dict[str, Any]) -> str:
-    if not rate["n"]:
-        return "–"
-    return (
-        f"{100 * rate['rate']:.1f} % [{100 * rate['lo']:.1f}, {100 * rate['hi']:.1f}] "
-        f"({rate['k']}/{rate['n']})"
-    )
+    r, lo, hi = (100 * rate[k] for k in ("rate", "lo", "hi"))
+    return f"{r:.{digits}f} % [{lo:.{digits}f}, {hi:.{digits}f}] ({rate['k']}/{rate['n']})"
 
 
 def band(b: dict[str, Any], digits: int = 1) -> str:
@@ -92,7 +81,7 @@ def population_section(name: str, pop: dict[str, Any], runs: list[dict[str, Any]
         for mode, c in modes.items():
             lines.append(
                 f"| {pe} | {mode} | {c['n_worlds']} | {pct(c['d1'])} | {pct(c['rise'])} | "
-                f"{pct(c['safe'])} | {pct(c['fail'])} | {pct_fine(c['fail_rate'])} | "
+                f"{pct(c['safe'])} | {pct(c['fail'])} | {pct(c['fail_rate'], 1)} | "
                 f"{pct(c['worlds_failing'])} | {band(c['served_day_mean'])} | "
                 f"{band(c['customers_served'], 0)} |"
             )

@@ -216,17 +216,8 @@ def _execute(
                 raise
             reason = SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}")
             raise bad("--scheduler", str(reason)) from None
-        supervisor = Supervisor(
-            client,
-            factory,
-            url,
-            lease_s=settings.lease_s,
-            day_timeout_s=settings.day_timeout_s,
-            attempts=settings.run_attempts,
-            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
-            watch_s=POLL_S,
-            runs=frozenset(ids),
-            scheduler=scheduler,
+        supervisor = Supervisor.of_settings(
+            client, factory, url, settings, watch_s=POLL_S, runs=frozenset(ids), scheduler=scheduler
         )
         supervisor.tick()
         supervisor.start()
