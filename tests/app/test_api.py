@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import signal
+import threading
 
 import httpx
 import numpy as np
@@ -533,6 +534,37 @@ def test_an_idle_worker_killed_outright_does_not_hang_the_shutdown(tmp_path) -> 
         srv.proc = None
     finally:
         srv.stop()
+
+
+def test_racing_deletes_and_cancels_are_409s_and_404s_never_500s(server) -> None:
+    """Every transition is one compare-and-set: of four DELETEs racing on one stopped run
+    one gives 204 and the others 404 (it is gone); DELETEs racing cancels on a running run
+    give 409s (still active) or 202s, never a 500."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def race(calls) -> list[int]:
+        gate = threading.Barrier(len(calls))
+
+        def one(call) -> int:
+            with server.client() as c:
+                gate.wait()
+                method, path = call
+                return c.request(method, path).status_code
+
+        with ThreadPoolExecutor(len(calls)) as pool:
+            return list(pool.map(one, calls))
+
+    with server.client() as c:
+        run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
+        wait_for(c, run_id, lambda r: r["status"] == "running")
+        path = f"/runs/{run_id}"
+        mixed = race([("DELETE", path), ("POST", f"{path}/cancel")] * 2)
+        assert all(code < 500 for code in mixed), mixed
+        assert {mixed[0], mixed[2]} <= {409, 204, 404}  # the DELETEs
+        assert 202 in mixed, mixed  # one cancel got through
+        wait_for(c, run_id, finished)
+        assert sorted(race([("DELETE", path)] * 4)) == [204, 404, 404, 404]
+        assert c.get(path).status_code == 404
 
 
 def test_config_overrides_any_field_and_top_level_fields_win(server) -> None:
