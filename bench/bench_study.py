@@ -66,11 +66,23 @@ def unreachable(runs: list[dict[str, Any]], population: str) -> str:
     )
 
 
+def unfinished(runs: list[dict[str, Any]], population: str) -> str:
+    """The cells of the population whose run did not succeed, by status."""
+    left: dict[str, int] = {}
+    for r in runs:
+        if r["population"] == population and r["status"] != "succeeded":
+            left[r["status"]] = left.get(r["status"], 0) + 1
+    if not left:
+        return ""
+    what = ", ".join(f"{n} {status}" for status, n in sorted(left.items()))
+    return f" Not analysed: {what} (their worlds count only where every cell compared ran)."
+
+
 def population_section(name: str, pop: dict[str, Any], runs: list[dict[str, Any]]) -> list[str]:
     lines = [
         f"### {LABEL.get(name, name)}",
         "",
-        f"{pop['n_worlds']} worlds; {unreachable(runs, name)}.",
+        f"{pop['n_worlds']} worlds; {unreachable(runs, name)}.{unfinished(runs, name)}",
         "",
         "| P_E | re-plan | worlds | d1 | rise | safe (0 out of charge in 20 d) "
         "| out of charge ≤ 14 d | failed vehicle-days | worlds with a failure "
@@ -110,7 +122,7 @@ def population_section(name: str, pop: dict[str, Any], runs: list[dict[str, Any]
     return [*lines, ""]
 
 
-def report(record: dict[str, Any], source: str) -> str:
+def report(record: dict[str, Any]) -> str:
     stats, spec = record["stats"], record["spec"]
     span = record.get("span_s")
     workers = record.get("workers")
@@ -138,7 +150,15 @@ def report(record: dict[str, Any], source: str) -> str:
     body = []
     for name, pop in stats["populations"].items():
         body += population_section(name, pop, record["runs"])
-    tail = [f"Reproduce: `.venv/bin/python -m bench.bench_study {source}` after the study above."]
+    command = (
+        f"hierctl study --preset {spec['preset']} --seeds {spec['seeds'][0]}-{spec['seeds'][-1]} "
+        f"--pe {','.join(map(str, spec['p_e']))} --replan {','.join(spec['replan'])}"
+        + (f" --days {spec['days']}" if spec.get("days") else "")
+        + (" --conditioned" if spec.get("conditioned") else "")
+        + (f" --max-fail-rate {spec['max_fail_rate']}" if spec.get("max_fail_rate") else "")
+        + " --out DIR"
+    )
+    tail = [f"Reproduce: `.venv/bin/{command}`, then `.venv/bin/python -m bench.bench_study DIR`."]
     return "\n".join(head + body + tail)
 
 
@@ -151,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not path.is_file():
         ap.error(f"{path}: no study.json (run hierctl study --out {args.out} first)")
     record = json.loads(path.read_text())
-    text = report(record, str(args.out))
+    text = report(record)
     print(text)
     if not args.no_write:
         write_section("paper", text)
