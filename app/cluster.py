@@ -13,7 +13,6 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-import dask
 from distributed import Client, LocalCluster, WorkerPlugin
 
 
@@ -39,9 +38,6 @@ class _NoProfiler(WorkerPlugin):
                 callback.stop()
 
 
-NO_PROFILER = {"distributed.worker.profile.enabled": False}
-
-
 def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     """A ``LocalCluster`` of ``workers`` processes with one thread each, on loopback only.
 
@@ -51,15 +47,14 @@ def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     """
     if workers < 1:
         raise ValueError(f"workers: need at least 1, got {workers}")
-    with dask.config.set(NO_PROFILER):  # the nannies pass it on to every worker they start
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.WARNING,
-        )
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        silence_logs=logging.WARNING,
+    )
     if nice:  # on every worker, also those its nannies start later
         with Client(cluster) as client:
             client.register_plugin(_Nice(nice), name="hierctl-nice")
@@ -74,23 +69,16 @@ def connect(
     with the block). ``nice`` applies to the embedded workers only: an external cluster's
     workers are its operator's to tune. ``timeout``: how long to keep trying ``scheduler``
     before the ``OSError`` (a refused port is retried, so a typo costs all of it)."""
-    if scheduler:
-        client = Client(scheduler, timeout=timeout)
-        try:
-            # on every worker, also later ones (a worker started with
-            # DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False never starts it)
-            client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
-            yield client
-        finally:
-            client.close()
-        return
-    cluster = embedded_cluster(workers, nice)
-    client = Client(cluster)
-    try:
+    cluster = None if scheduler else embedded_cluster(workers, nice)
+    client = Client(scheduler, timeout=timeout) if scheduler else Client(cluster)
+    try:  # on every worker, also later ones (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
+        # in a worker's environment never starts it)
+        client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
         yield client
     finally:
         client.close()
-        cluster.close()
+        if cluster is not None:
+            cluster.close()
 
 
 class SchedulerUnreachable(ConnectionError):

@@ -57,7 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             stack.enter_context,
             connect(settings.scheduler, settings.run_workers, settings.run_worker_nice),
         )
-        app.state.supervisor = supervisor = Supervisor.of_settings(
+        app.state.supervisor = supervisor = Supervisor(
             client, factory, url, settings, scheduler=settings.scheduler
         )
         supervisor.start()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import threading
 from datetime import timedelta
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from distributed import Client, Future, fire_and_forget
 from sqlalchemy import select
@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
 from app.lifecycle import ACTIVE, RunStatus, lease_expired, transition
-from app.runner import ATTEMPTS, LEASE_S, execute_run
+from app.runner import execute_run
 
 if TYPE_CHECKING:
     from app.settings import Settings
@@ -30,22 +30,12 @@ def task_key(run_id: int, generation: int, attempt: int) -> str:
 
 
 class Supervisor:
-    """Keeps the database's runs and the cluster's tasks in step, every ``watch_s``.
-
-    Not in the data path: the tasks read and write the database themselves; a supervisor
-    only starts tasks and ends runs no task can end. On each tick it
-
-    - submits a task for every queued run (``fire_and_forget``: it runs even if this process
-      goes away);
-    - resumes a running run whose lease expired (its worker was lost) by submitting a task
-      that takes it over, or, with no scheduler to run it, makes it ``interrupted``;
-    - fails a run whose day has not been stored ``day_timeout_s`` after it began (a hung
-      solver or worker, which cannot be trusted to time itself out) and restarts its worker
-      through its nanny;
-    - fails a queued run whose task could not start (e.g. a worker without a database).
-
-    ``runs`` limits it to some runs (a study's); by default it adopts every run of the
-    database, so a restarted API server resumes supervising what an earlier one started.
+    """Keeps the database's runs and the cluster's tasks in step, every ``watch_s``; not in
+    the data path (the tasks read and write the database themselves). Each tick submits the
+    queued runs (``fire_and_forget``), takes over runs whose lease expired (or interrupts
+    them with no scheduler), fails days past the settings' day timeout (restarting their
+    worker) and queued runs whose task could not start. ``runs`` limits it to some runs (a
+    study's); by default it adopts every run of the database, as a restarted server must.
     """
 
     def __init__(
@@ -53,11 +43,8 @@ class Supervisor:
         client: Client,
         factory: sessionmaker[Session],
         url: str,
+        settings: Settings,
         *,
-        lease_s: float = LEASE_S,
-        day_timeout_s: float = 1800.0,
-        attempts: int = ATTEMPTS,
-        busy_timeout_ms: int = 30_000,
         watch_s: float = 2.0,
         runs: frozenset[int] | None = None,
         scheduler: str | None = None,
@@ -65,23 +52,14 @@ class Supervisor:
         self.client, self.factory, self.url = client, factory, url
         self.scheduler = scheduler  # reconnect to it if the client gave up on it
         self._own_client: Client | None = None
-        self.lease_s, self.day_timeout_s, self.attempts = lease_s, day_timeout_s, attempts
-        self.busy_timeout_ms, self.watch_s, self.runs = busy_timeout_ms, watch_s, runs
+        self.lease_s, self.day_timeout_s = settings.lease_s, settings.day_timeout_s
+        self.attempts, self.busy_timeout_ms = settings.run_attempts, settings.sqlite_busy_timeout_ms
+        self.watch_s, self.runs = watch_s, runs
         self.futures: dict[str, tuple[int, Future]] = {}
         self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-
-    @classmethod
-    def of_settings(
-        cls, client: Client, factory: sessionmaker[Session], url: str, settings: Settings, **kw: Any
-    ) -> Supervisor:
-        """A supervisor with the service settings' lease, attempts and timeouts."""
-        return cls(
-            client, factory, url, lease_s=settings.lease_s, day_timeout_s=settings.day_timeout_s,
-            attempts=settings.run_attempts, busy_timeout_ms=settings.sqlite_busy_timeout_ms, **kw,
-        )  # fmt: skip
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._watch, name="run-supervisor", daemon=True)

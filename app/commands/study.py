@@ -216,7 +216,7 @@ def _execute(
                 raise
             reason = SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}")
             raise bad("--scheduler", str(reason)) from None
-        supervisor = Supervisor.of_settings(
+        supervisor = Supervisor(
             client, factory, url, settings, watch_s=POLL_S, runs=frozenset(ids), scheduler=scheduler
         )
         supervisor.tick()
