@@ -1,7 +1,7 @@
 """DecisionMaker1: the Level 1 plan π1 (cluster-first, exact route-second).
 
-1. Customers no fully charged vehicle can serve and bring back are set aside as
-   unservable (reported, never planned).
+1. Customers no fully charged vehicle can serve and bring back by any walk are set aside
+   as unservable (reported, never planned; planners.reach).
 2. The rest are split into M groups (planners.clustering).
 3. Each vehicle gets the exact best route over its group (planners.routing): most
    customers served, then least tour time, under the upper bounds T̂, Ê.
@@ -20,8 +20,9 @@ import numpy as np
 
 from planners.clustering import cluster_customers, dissimilarity
 from planners.problem import NodeKind, ProblemData
+from planners.reach import unservable_customers
 from planners.route_eval import evaluate_plan
-from planners.routing import Route, distribute_charge, route_group, unservable_customers
+from planners.routing import Route, distribute_charge, route_group
 from planners.settings import Level1Settings
 from planners.signals import EdgeBounds, FleetPlan, Stop, VehiclePlan, VehicleState
 

@@ -73,3 +73,30 @@ def small_instance(seed: int) -> ProblemData:
         bounds="prior" if seed % 2 else "tight",
     )
     return problem
+
+
+def skewed_instance(seed: int) -> ProblemData:
+    """Seeded small instance whose weights break the triangle inequality, for DM1 vs MILP.
+
+    Each direction of each edge has its own speed V_max ∈ [1, 10] m/s and α ∈ [0.1, 0.6]
+    (asymmetric), so a detour through other nodes is often faster or cheaper than the
+    direct edge; sizes, time limit and reserve vary with the seed as in
+    :func:`small_instance`, with a 100 % battery that several customers can exhaust.
+    """
+    rng = np.random.default_rng(5000 + seed)
+    n_customers = int(rng.integers(4, 9))
+    n_chargers = int(rng.integers(1, 3))
+    n = 1 + n_customers + n_chargers
+    pos = rng.uniform(0.0, 100.0, size=(n, 2))
+    length = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+    speed = rng.uniform(1.0, 10.0, size=(n, n))
+    alpha = rng.uniform(0.1, 0.6, size=(n, n))
+    kinds = [NodeKind.DEPOT] + [NodeKind.CUSTOMER] * n_customers + [NodeKind.CHARGER] * n_chargers
+    return ProblemData(
+        kinds=tuple(kinds),
+        time=length / speed,
+        energy=alpha * length,
+        fleet_size=int(rng.integers(1, 3)),
+        reserve_soc=float(rng.choice([5.0, 30.0])),
+        time_limit=float(rng.choice([45.0, 60.0, 80.0])),
+    )

@@ -427,8 +427,3 @@ def _close(
                 new = [t2, e2, full, c, lab, True, ft, te]
                 bucket.append(new)
                 queue.append(new)
-
-
-def unservable_customers(problem: ProblemData) -> tuple[int, ...]:
-    """Customers that a fully charged vehicle cannot reach and bring back by the limit."""
-    return tuple(c for c in problem.customers if not route_group(problem, [c]).served)

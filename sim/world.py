@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planners.charging import ChargingRule
 from planners.problem import ProblemData
-from planners.routing import unservable_customers
+from planners.reach import unservable_customers
 
 
 class NodeKind(StrEnum):
@@ -111,7 +111,7 @@ class WorldConfig(BaseModel):
         description="Condition the world on every customer being reachable under the priors: "
         "while some customer is unservable on the prior-weighted Level 1 problem (a fully "
         "charged vehicle cannot reach it and be back at the depot by time_limit, chargers "
-        "allowed: planners.routing.unservable_customers), redraw the whole world (positions, "
+        "allowed: planners.reach.unservable_customers), redraw the whole world (positions, "
         "α ranges, speed limits) from the stream [seed, 0, k], k = 1, 2, ... Draw 0 is the "
         "default world, so seeds that need no redraw give the same world. False (default): "
         "the paper's uniform draw, whatever it leaves out of reach. Conditions the "

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planners.dm1 import DecisionMaker1
-from planners.instances import small_instance
+from planners.instances import skewed_instance, small_instance
 from planners.milp import solve_fleet_milp
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_plan, evaluate_route
@@ -33,6 +33,22 @@ def test_heuristic_matches_milp_on_20_small_instances() -> None:
     assert same >= 18
     assert within == same
     assert charged >= 5  # energy binds on a good share of the instances
+
+
+def test_heuristic_against_milp_on_triangle_violating_instances() -> None:
+    # Asymmetric weights, a speed and an α per direction: detours often beat direct edges.
+    same = 0
+    for seed in range(16):
+        problem = skewed_instance(seed)
+        exact = solve_fleet_milp(problem)
+        assert exact.optimal
+        plan = DecisionMaker1().plan(problem)
+        assert all(evaluate_plan(problem, p).feasible for p in plan.plans)
+        optimum_served = {c for r in exact.routes for c in r.served}
+        assert not set(plan.unservable) & optimum_served  # never drops what a plan serves
+        assert (plan.n_served, -plan.total_time) <= (exact.n_served, -exact.total_time + 1e-6)
+        same += plan.n_served == exact.n_served
+    assert same >= 15
 
 
 def test_milp_on_a_known_case() -> None:

@@ -10,7 +10,7 @@ import pytest
 from planners.instances import random_instance
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_route
-from planners.routing import distribute_charge, route_group, unservable_customers
+from planners.routing import distribute_charge, route_group
 
 
 def _brute_force(problem: ProblemData, customers: list[int]) -> tuple[int, float]:
@@ -85,7 +85,6 @@ def test_charger_visited_repeatedly_and_minimal_charge() -> None:
         ct = distribute_charge(p, r.nodes, 100.0, policy)
         assert sum(ct) == pytest.approx(160.0 / 3.0)
         assert evaluate_route(p, r.nodes, ct).feasible
-    assert unservable_customers(p) == (3,)
 
 
 def test_time_limit_cuts_customers() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from planners.routing import unservable_customers
+from planners.reach import unservable_customers
 from sim.config import RunConfig
 from sim.world import (
     NodeKind,
