@@ -2,9 +2,10 @@
 
 For each preset, over seeds 0..SEEDS-1: the unconditioned world (the default) and its
 customers unservable under the priors (``sim.world.unreachable_customers``), then the world
-with ``resample_unreachable`` and the draw it took. World generation and the single-customer
-router only, no engine runs (~5 s for both presets over 50 seeds, nearly all of it the
-paper preset's redraws). Quoted in docs/world.md, *Worlds with every customer reachable*.
+with ``resample_unreachable`` and the draw it took. World generation and the reach search
+(planners.reach) only, no engine runs (~10 s of CPU for both presets over 50 seeds, nearly
+all of it the paper preset's redraws). Quoted in docs/world.md, *Worlds with every customer
+reachable*.
 
 Run: .venv/bin/python -m bench.world_reach [SEEDS] [PRESET ...]   (default: 50 paper small)
 """

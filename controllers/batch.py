@@ -31,6 +31,19 @@ _RESAMPLE_PATH_TOL = 0.02  # m of path: how far below SOC_ref (× α̂) still co
 _IPOPT_VIOL_TOL = {"constr_viol_tol": 1e-4, "acceptable_constr_viol_tol": 1e-2}
 
 
+def raise_if_interrupted(stats: dict) -> None:
+    """Re-raise a Ctrl-C that IPOPT swallowed.
+
+    CasADi polls for SIGINT while IPOPT runs and turns it into an exception inside the
+    solve, which IPOPT reports as ``NonIpopt_Exception_Thrown`` (a warning, a failed solve
+    and no KeyboardInterrupt): the batch problem would count it as a failure and retry
+    without its SOC row. Our NLPs are plain SX expressions without callbacks, so no other
+    non-IPOPT exception can arise in them.
+    """
+    if stats.get("return_status") == "NonIpopt_Exception_Thrown":
+        raise KeyboardInterrupt("interrupted during an IPOPT solve")
+
+
 def analytic_min_time(distance: float, v_max: float, a_max: float) -> float:
     """Straight-line bang-bang minimum time from rest to rest: accelerate, cruise, brake."""
     if distance <= 0:
@@ -152,23 +165,33 @@ class BatchOCP:
         # many iterations, ~5x a normal solve), so go straight to the solve without the row;
         # the same answer as failing first, since both start from x_init
         soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
-        solver_failed = False
+        solver_failed = soc_relaxed = False
         sol = None
         for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
             out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            if solver.stats()["success"]:
+            stats = solver.stats()
+            raise_if_interrupted(stats)
+            if stats["success"]:
                 sol = np.asarray(out["x"]).ravel()
+                soc_relaxed = soc_param == _SOC_OFF
                 break
             # retry without SOC_T >= SOC_ref (the delivered plan decides the flag below)
         solve_ms = (time.perf_counter() - t0) * 1e3
         if sol is None:
             solver_failed = True
-            sol = x_init
-        t_star = float(sol[0])
-        xs = sol[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
-        if solver_failed:  # the guess ends at the goal at rest; keep it as the plan
+        if sol is None:
+            # the guess (turn, then bang-bang) is the plan, sampled on the dt grid itself: on
+            # the OCP's grid a long slow edge has intervals of seconds, and the linear
+            # interpolation of v across them smears acceleration and braking, so the
+            # re-simulated plan ended ~1 m off the node (240 m at 0.5 m/s), where the LMPC,
+            # aiming at the plan's last state, parked for good
+            fine = max(1, math.ceil(t_g / s.dt))
+            t_star, xs, _ = self._guess(x0, length, v_max, fine)
             xs[-1, :2], xs[-1, V] = (length, 0.0), 0.0
+        else:
+            t_star = float(sol[0])
+            xs = sol[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
         states, inputs = self.resample(t_star, xs, cons, alpha_hat)
         # The flag says whether the *delivered* plan falls short of SOC_ref, beyond what
         # resampling onto the dt grid moves its arrival (≤ α̂ × ~7 mm measured): a free solve
@@ -184,6 +207,9 @@ class BatchOCP:
             "deadline_violated": bool(deadline_violated),
             "soc_violated": bool(soc_violated),
             "solver_failed": solver_failed,
+            # the plan was solved without SOC_T >= SOC_ref: that row was out of reach, or its
+            # solve failed (then the plan may still meet SOC_ref; soc_violated says)
+            "soc_relaxed": soc_relaxed,
             "solve_ms": solve_ms,
             "intervals": m,
         }

@@ -145,6 +145,7 @@ class DecisionMaker0:
             solver_failed=r["solver_failed"],
             solve_ms=r["solve_ms"],
             intervals=r["intervals"],
+            soc_relaxed=r["soc_relaxed"],
         )
         if r["solver_failed"]:
             self.counters.failures += 1

@@ -45,6 +45,7 @@ import sys
 import casadi as ca
 import numpy as np
 
+from controllers.batch import raise_if_interrupted
 from controllers.dynamics import NU, NX, SOC, THETA, V, euler_step
 from controllers.settings import Level0Settings
 
@@ -246,6 +247,7 @@ class LMPC:
             else:
                 lbg, ubg, lbw, ubw = bounds
                 out = self._nlp(x0=w0, p=p, lbg=lbg, ubg=ubg, lbx=lbw, ubx=ubw)
+                raise_if_interrupted(self._nlp.stats())
                 if not self._nlp.stats()["success"]:
                     return w0, np.empty((0, NX)), False
                 w = np.asarray(out["x"]).ravel()

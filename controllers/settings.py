@@ -89,7 +89,14 @@ class Level0Settings(BaseModel):
         "in the LMPC cost; breaks the tie of the constant stage cost h once the node is inside "
         "the horizon [1/m].",
     )
-    accel_weight: float = Field(1e-3, ge=0, description="Weight of Σ a_t² in the LMPC cost.")
+    accel_weight: float = Field(
+        1e-4,
+        ge=0,
+        description="Weight of Σ a_t² in the LMPC cost: a regulariser only; at 1e-3 it outweighed "
+        "the goal term at low speed (braking early and gently, V_max ≤ 4 m/s: 1.05 × T_min) and "
+        "broke ties between equally fast plans differently each traversal (executed time "
+        "6.7, 6.8, 6.7 s with α fixed).",
+    )
     steer_weight: float = Field(
         0.05,
         ge=0,

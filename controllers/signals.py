@@ -54,6 +54,8 @@ class BatchPlan:
     solver_failed: bool
     solve_ms: float
     intervals: int
+    # solved without SOC_T >= SOC_ref: out of reach, or the solve with that row failed
+    soc_relaxed: bool = False
 
     @property
     def planned_time(self) -> float:

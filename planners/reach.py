@@ -25,18 +25,51 @@ import heapq
 import numpy as np
 
 from planners.problem import NodeKind, ProblemData
-from planners.routing import EPS, _shortest
+from planners.routing import EPS, _shortest, route_group
 
 
 def unservable_customers(problem: ProblemData) -> tuple[int, ...]:
     """Customers that no walk of a fully charged vehicle serves and brings back by the limit
-    (see the module doc)."""
-    servable: set[int] = set()
+    (see the module doc).
+
+    Two quick tests settle most customers before the search: the exact route of the customer
+    alone (served: servable), and necessary conditions on shortest paths (not met:
+    unservable); only the customers left between them are searched.
+    """
     st, se = _shortest(problem.time), _shortest(problem.energy)
-    for c in problem.customers:
+    may = set(_may_be_served(problem, st, se))
+    servable = {c for c in may if route_group(problem, [c]).served}
+    for c in sorted(may - servable):
         if c not in servable:
             servable.update(_walk_through(problem, c, st, se))
     return tuple(c for c in problem.customers if c not in servable)
+
+
+def _may_be_served(problem: ProblemData, st: np.ndarray, se: np.ndarray) -> list[int]:
+    """Customers that pass the necessary conditions of a walk through them: the fastest way
+    there and back fits the time limit (charging only adds time), and some refill point x
+    reachable from the depot and some y that reaches the depot (the depot or a charger, each
+    hop between refills within a full battery) have se(x, c) + se(c, y) within a full battery
+    (the stretch of the walk from its last refill before c to its first after)."""
+    full, depot = problem.usable_energy + EPS, problem.depot
+
+    def closure(step: np.ndarray) -> list[int]:  # hubs reached from the depot by hops ≤ full
+        seen, todo = {depot}, [depot]
+        while todo:
+            x = todo.pop()
+            for y in problem.chargers:
+                if y not in seen and step[x, y] <= full:
+                    seen.add(y)
+                    todo.append(y)
+        return sorted(seen)
+
+    out_hubs, back_hubs = closure(se), closure(se.T)  # reachable; reaching the depot
+    return [
+        c
+        for c in problem.customers
+        if st[depot, c] + st[c, depot] <= problem.time_limit + EPS
+        and se[out_hubs, c].min() + se[c, back_hubs].min() <= full
+    ]
 
 
 def _walk_through(
@@ -61,7 +94,7 @@ def _walk_through(
     kept: list[list[list[tuple[float, float, float, float]]]] = [
         [[] for _ in range(n)] for _ in range(2)
     ]
-    # Heap entries: (t + f(E), tie, t, E, h, node, phase, parent entry).
+    # Heap entries: (lower bound of the walk's time, tie, t, E, h, node, phase, parent entry).
     start = (0.0, 0, 0.0, 0.0, b0, depot, 0, None)
     heap = [start]
     tie = 1
@@ -102,6 +135,8 @@ def _walk_through(
                 if not (h2 >= o[3] and ((ft <= o[0]) if e2 <= o[2] else (te <= o[1])))
             ]
             bucket.append((ft, te, e2, h2))
-            heapq.heappush(heap, (ft, tie, t2, e2, h2, w, ph, entry))
+            # best first by a lower bound of the whole walk's time: a way through is found early
+            key = ft + rest_t[ph][w]
+            heapq.heappush(heap, (key, tie, t2, e2, h2, w, ph, entry))
             tie += 1
     return ()

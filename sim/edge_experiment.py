@@ -131,6 +131,7 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
                 # batch plan of a failed solve is the guess, its arrival SOC meaningless)
                 "soc_violated": bool(plan.soc_violated or plan.solver_failed),
                 "batch_solver_failed": plan.solver_failed,
+                "soc_relaxed": plan.soc_relaxed,
                 "solve_ms_median": float(np.median(ms)) if ms else 0.0,
                 "solve_ms_p99": float(np.percentile(ms, 99)) if ms else 0.0,
                 "solve_ms_max": float(np.max(ms)) if ms else 0.0,

@@ -77,6 +77,8 @@ class Traversal:
     # speed on reaching the node (≤ stop_speed), which DM0's safe set keeps; the trace then
     # shows the vehicle at rest there. None: not arrived
     arrival_speed: float | None = None
+    # the batch plan was solved without SOC_T >= SOC_ref (out of reach, or that solve failed)
+    soc_relaxed: bool = False
 
 
 @dataclass
@@ -269,6 +271,10 @@ def to_dict(result: RunResult) -> dict[str, Any]:
         "planned_per_day": result.planned_per_day(),
         "first_strand_day": result.first_strand_day(),
         "first_failure_day": result.first_failure_day(),
+        # batch plans of the run solved without SOC_T >= SOC_ref (out of reach or failed)
+        "soc_relaxed_traversals": sum(
+            t.soc_relaxed for d in result.days for v in d.vehicles for t in v.traversals
+        ),
     }
     return d
 

@@ -252,6 +252,7 @@ def vehicle_process(
                 arrived=arrived,
                 deadline_violated=bp.deadline_violated,
                 soc_violated=bp.soc_violated,
+                soc_relaxed=bp.soc_relaxed,
                 fallbacks=fallbacks,
                 restarts=restarts,
                 trace_start=i0,

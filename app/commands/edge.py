@@ -10,12 +10,17 @@ import typer
 from pydantic import ValidationError
 
 from app.commands.checks import bad, output_file
+from controllers.batch import analytic_min_time
 from controllers.settings import Level0Settings
 from sim.edge_experiment import EdgeConfigError, EdgeExperimentConfig, run_edge_experiment
 
 
 def _flags(it: dict) -> str:
-    return ("D" if it["deadline_violated"] else "") + ("S" if it["soc_violated"] else "")
+    return (
+        ("D" if it["deadline_violated"] else "")
+        + ("S" if it["soc_violated"] else "")
+        + ("R" if it["soc_relaxed"] else "")
+    )
 
 
 # config fields whose option is not --<field with dashes>
@@ -82,12 +87,16 @@ def edge(
         raise bad(_option(e.field), e.reason) from None
     if json_path is not None:
         output_file(json_path, "--json")  # before driving: a bad path must not cost the run
-    res = run_edge_experiment(cfg)
-    t_min = res["analytic_min_time"]
+    t_min = analytic_min_time(length, v_max, settings.a_max)
     typer.echo(
         f"edge {length:g} m, V_max {v_max:g} m/s, heading {heading:g} rad; "
         f"analytic bang-bang minimum {t_min:.2f} s"
     )
+    try:
+        res = run_edge_experiment(cfg)
+    except KeyboardInterrupt:
+        typer.echo("interrupted; nothing written", err=True)
+        raise typer.Exit(130) from None
     head = (
         f"{'it':>3} {'α':>6} {'α̂':>6} {'exec T':>7} {'/T_min':>6} {'plan T':>7} {'energy':>7} "
         f"{'plan E':>7} {'SOC arr':>7} {'ms med':>7} {'ms max':>7} {'fb':>3} {'arr':>6}"
@@ -107,7 +116,8 @@ def edge(
     typer.echo("arr: strand = the battery ran empty on the edge")
     typer.echo(
         "flags: D = batch plan misses the deadline, S = the plan does not meet SOC_ref "
-        "(out of reach under α̂, or the batch solve failed)"
+        "(out of reach under α̂, or the batch solve failed), R = planned without the SOC row "
+        "(out of reach, or its solve failed)"
     )
     if json_path is not None:
         json_path.write_text(json.dumps(res))

@@ -164,7 +164,11 @@ def run(
         f"{w.time_limit:g} s; P_E {cfg.p_e:g}, seed {cfg.seed}, re-plan {cfg.replan}, "
         f"{count(cfg.days, 'day')}"
     )
-    result = run_with_progress(cfg)
+    try:
+        result = run_with_progress(cfg)
+    except KeyboardInterrupt:
+        typer.echo("interrupted; nothing written", err=True)
+        raise typer.Exit(130) from None
     typer.echo(day_table(result))
     typer.echo(timing_line(result))
     for p in write_outputs(result, out):

@@ -79,6 +79,7 @@ def _traversal(tr: Traversal) -> dict[str, Any]:
         "arrived": tr.arrived,
         "deadline_violated": tr.deadline_violated,
         "soc_violated": tr.soc_violated,
+        "soc_relaxed": tr.soc_relaxed,
         "fallbacks": tr.fallbacks,
         "trace_start": tr.trace_start,
         "trace_end": tr.trace_end,

@@ -81,3 +81,30 @@ def test_a_plan_that_cannot_meet_soc_ref_is_flagged(tmp_path: Path) -> None:
     it = json.loads(out.read_text())["iterations"][1]
     assert it["planned_energy"] > it["soc_ref"] and it["soc_violated"] and it["stranded"]
     assert not it["arrived"] and it["soc_arrival"] == 0.0
+
+
+def test_ctrl_c_stops_the_command_with_130_and_writes_nothing(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "edge.json"
+    # 40 traversals of a long edge: ~1 min of work, interrupted 2 s in, mid-traversal
+    # or inside a batch IPOPT solve (which used to swallow the SIGINT)
+    cmd = [sys.executable, "-m", "app.cli", "edge", "--length", "120", "--v-max", "5"]
+    proc = subprocess.Popen(
+        [*cmd, "--iterations", "40", "--json", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().startswith("edge 120 m")  # imported, now driving
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted; nothing written" in err
+    assert "Traceback" not in err
+    assert not out.exists()

@@ -1,7 +1,13 @@
+import os
+import signal
+import threading
+import time
+
 import numpy as np
 import pytest
 
 from controllers.batch import BatchOCP, analytic_min_time
+from controllers.settings import Level0Settings
 
 
 @pytest.mark.parametrize(("length", "v_max"), [(50.0, 8.0), (80.0, 4.0)])
@@ -41,6 +47,7 @@ def test_soc_out_of_reach_skips_the_failing_solve_with_the_same_plan(
     monkeypatch.setattr(BatchOCP, "soc_out_of_reach", lambda *_: False)
     slow = b.solve(x0, 50.0, 8.0, alpha, soc_ref)  # fails with the row first, then without
     assert fast["soc_violated"] and slow["soc_violated"] and not fast["solver_failed"]
+    assert fast["soc_relaxed"] and slow["soc_relaxed"]  # both planned without the SOC row
     for k in ("states", "inputs"):
         assert np.array_equal(fast[k], slow[k])
     assert fast["time_continuous"] == slow["time_continuous"]
@@ -66,3 +73,48 @@ def test_a_plan_that_meets_soc_ref_is_not_flagged(theta0: float) -> None:
     r = b.solve(x0, 37.3, 8.0, 0.3, float(free["states"][-1, 4]))
     assert not r["solver_failed"] and not r["soc_violated"]
     assert r["states"][-1, 4] >= free["states"][-1, 4] - 0.3 * 0.02
+
+
+def test_a_plan_solved_with_its_soc_row_is_not_relaxed() -> None:
+    r = BatchOCP().solve(np.array([0, 0, 0, 0, 100.0]), 50.0, 8.0, 0.5, 10.0)
+    assert not r["soc_relaxed"] and not r["soc_violated"]
+
+
+def test_a_failed_soc_solve_is_retried_without_the_row_and_says_so() -> None:
+    # 0.5 × 50 m = 25 from 60: SOC_ref 35.03 is not provably out of reach (within IPOPT's
+    # tolerance margin), so the solve with the row runs, finds it infeasible, and the plan
+    # is the retry's without it
+    b = BatchOCP()
+    x0 = np.array([0.0, 0.0, 0.0, 0.0, 60.0])
+    assert not b.soc_out_of_reach(x0, 50.0, 0.5, 35.03)
+    r = b.solve(x0, 50.0, 8.0, 0.5, 35.03)
+    assert r["soc_relaxed"] and not r["solver_failed"]
+
+
+def test_a_failed_solve_of_a_long_slow_edge_still_plans_onto_the_node() -> None:
+    # α̂ 0.5 × 240 m = 120 % of charge: infeasible even without SOC_ref (SOC >= 0), so the
+    # plan is the guess; on the OCP's 2.4 s intervals it used to end 1.1 m off the node
+    r = BatchOCP().solve(np.array([0, 0, 0, 0, 100.0]), 240.0, 0.5, 0.5, 0.0)
+    assert r["solver_failed"]
+    end = r["states"][-1]
+    assert np.hypot(end[0] - 240.0, end[1]) <= 0.05 and end[3] == 0.0
+    assert r["states"].shape[0] - 1 == pytest.approx(10 * analytic_min_time(240, 0.5, 5.0), abs=2)
+
+
+def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
+    # An unreachable tolerance keeps IPOPT iterating for seconds: the SIGINT lands inside the
+    # solve, where CasADi swallowed it (a warning, a "failed" solve, a retry without the SOC
+    # row) instead of stopping the program.
+    slow = {"print_level": 0, "tol": 1e-30, "max_iter": 3000, "acceptable_iter": 0}
+    b = BatchOCP(Level0Settings(ipopt_options=slow))
+    x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
+    b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    t0 = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            b.solve(x0, 60.0, 6.0, 0.3, 50.0)
+    finally:
+        timer.cancel()
+    assert time.perf_counter() - t0 < 3.0  # the first solve alone runs ~4 s
