@@ -7,7 +7,9 @@ Runs are sequential (one core) so the shares are not distorted by a parallel run
 
 from __future__ import annotations
 
+import os
 import sys
+import time
 
 from bench._report import machine_line, write_section
 from sim.engine import run
@@ -77,14 +79,19 @@ def main(days: int = 20, rounds: int = 1) -> None:
     # (a shared machine); the table keeps each P_E's fastest round, and lists all of them
     best: dict[float, tuple] = {}
     walls: dict[float, list[float]] = {0.95: [], 0.5: []}
+    cpus: dict[float, float] = {}
+    load = os.getloadavg()[0]
     for _ in range(rounds):
         for pe in (0.95, 0.5):
             cfg = preset("paper").with_overrides(p_e=pe, days=days)
+            cpu0 = time.process_time()
             res = run(cfg)
+            cpu = time.process_time() - cpu0  # this process's CPU: robust to other jobs' load
             t = res.timing
             walls[pe].append(t.wall_s)
             if pe not in best or t.wall_s < best[pe][1].wall_s:
                 best[pe] = (pe, t, res.served_per_day(), level0_checks(res, cfg))
+                cpus[pe] = cpu
             print(f"P_E {pe}: wall {t.wall_s:.1f} s, rtf {t.real_time_factor:.0f}, served "
                   f"{res.served_per_day()}", flush=True)  # fmt: skip
     rows = [best[0.95], best[0.5]]
@@ -100,17 +107,21 @@ def main(days: int = 20, rounds: int = 1) -> None:
         "simulated vehicle-seconds (both vehicles, start of day to end of tour) per wall second. "
         "Shares: Level 0 = SA0/DM0 calls (batch OCP + LMPC steps), Level 1 = SA1/DM1 calls "
         "(day plans, arrival events, re-plans), plant = true-plant steps, engine = the rest "
-        "(SimPy events, recording, result assembly).",
+        "(SimPy events, recording, result assembly). CPU = the process's CPU time of the "
+        "run: about wall minus the time it waited for a core, the figure to compare when the "
+        f"machine is shared (1-minute load average {load:.1f} at the start, "
+        f"{os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} cores).",
         "",
-        "| P_E | wall [s] | rounds [s] | target | control steps | sim. vehicle-s | "
+        "| P_E | wall [s] | CPU [s] | rounds [s] | target | control steps | sim. vehicle-s | "
         "real-time factor | Level 0 | Level 1 | plant | engine |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for pe, t, _, _ in rows:
         w = t.wall_s
         each = ", ".join(f"{x:.1f}" for x in walls[pe])
         lines.append(
-            f"| {pe:g} | {w:.1f} | {each} | {'met' if w <= TARGET_S else 'MISSED'} | "
+            f"| {pe:g} | {w:.1f} | {cpus[pe]:.1f} | {each} | "
+            f"{'met' if w <= TARGET_S else 'MISSED'} | "
             f"{t.control_steps} | "
             f"{t.simulated_vehicle_s:.0f} | {t.real_time_factor:.0f}× | "
             f"{100 * t.level0_s / w:.0f} % | {100 * t.level1_s / w:.0f} % | "

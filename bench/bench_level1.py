@@ -134,10 +134,10 @@ def versus_milp_skewed() -> list[str]:
         "",
         f"MILP: {SKEWED - not_optimal}/{SKEWED} proven optimal, {t_m:.0f} s in all. With walks "
         "DM1 serves the optimum's count on every instance; what remains is time at an equal "
-        "count, on 2-vehicle instances, mostly where the optimum gives one vehicle every "
-        "customer: DM1 clusters first into one group per vehicle, and its relocate, swap "
-        "and pair moves do not reach a single route (on seeds 0–119, 8 such cases, none "
-        "closed by a 10^8-label budget and 50 clustering restarts). Not changed here: a "
+        "count, mostly where the optimum drives fewer vehicles than DM1: DM1 clusters first "
+        "into one group per vehicle, and its relocate, swap and pair moves do not reach a "
+        "single route (on seeds 0–119 the 8 equal-count gaps were all 2-vehicle instances, "
+        "none closed by a 10^8-label budget and 50 clustering restarts). Not changed here: a "
         "merge move would solve the whole customer set as one exact group, whose cost is "
         "exponential (issue 18 bounds the router's work first).",
     ]
