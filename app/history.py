@@ -2,88 +2,61 @@
 
 SA1 gets back every stored edge sample; Level 0 replays each stored traversal (SA0's α̂ and
 DM0's safe sets), so a run resumed on another worker plans and drives as if never stopped.
+What each level learns is ``sim.engine.Engine.restore``'s; this module reads the rows.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 from sqlalchemy.orm import Session
 
 from app.db import store
 from app.db.models import EdgeObservationRow, RunRow, TraceRow
-from controllers.frame import EdgeFrame
-from controllers.safe_set import SafeSet, StoredTrajectory
 from sim.config import RunConfig
-from sim.engine import Engine
-from sim.results import EdgeDayBounds, EdgeLearning
+from sim.engine import DrivenTraversal, EdgeSample, Engine
+from sim.results import EdgeDayBounds
 
 
 def restore_history(
     engine: Engine, observations: Iterable[EdgeObservationRow], traces: Iterable[TraceRow] = ()
 ) -> int:
-    """Feed the stored history to a fresh engine; returns the number of SA1 samples.
+    """Feed the stored history to a fresh engine (``Engine.restore``); returns the number of
+    SA1 samples.
 
-    SA1 gets every stored ô1 (the same samples it saw, so m̂1 is the same as at the end of
-    the stored days). Level 0 replays each stored traversal as the vehicle process handed it
-    over at the end of the edge: SA0's least-squares α estimate (eq. alphaestimate, exact) and
-    DM0's safe set SS^{r+1} = SS^r ∪ the executed trajectory. The stored trace keeps the
-    arrival state at rest (v = 0, where the engine saw v ≤ stop_speed), so the restored last
-    point of each safe-set trajectory differs from the original by that speed.
+    SA1 gets every stored ô1, in the stored order. Level 0 gets each stored traversal as
+    the vehicle process handed it over at the end of the edge. The stored trace keeps the
+    arrival state at rest (v = 0, where the engine saw v ≤ stop_speed); the traversal's
+    record keeps that speed, which is put back.
     """
-    n = 0
-    for o in observations:
-        engine.sa1.add_sample(o.from_node, o.to_node, o.time, o.energy)
-        rec = engine.edges.setdefault(f"{o.i}-{o.j}", EdgeLearning(o.i, o.j))
-        rec.observations.append((o.day, o.vehicle, o.time, o.energy))
-        n += 1
-    for tr in traces:
-        if tr.data is None or tr.vehicle >= len(engine.agents):
+    samples = [
+        EdgeSample(o.day, o.vehicle, o.from_node, o.to_node, o.time, o.energy) for o in observations
+    ]
+    driven = [d for tr in traces if tr.data is not None for d in _driven(tr)]
+    return engine.restore(samples, driven)
+
+
+def _driven(tr: TraceRow) -> Iterator[DrivenTraversal]:
+    """The traversals of one stored vehicle-day: per traversal, the trace rows of its steps
+    (the state before each) and the row after them (its final state)."""
+    cols = store.unpack_trace(tr.data)
+    n_rows = len(cols["t"])
+    for t in tr.traversals:
+        i0, i1 = int(t["trace_start"]), int(t["trace_end"])
+        idx = np.arange(i0, min(i1 + 1, n_rows))
+        if len(idx) < 2:
             continue
-        cols = store.unpack_trace(tr.data)
-        agent = engine.agents[tr.vehicle]
-        for t in tr.traversals:
-            _replay_traversal(engine, agent, cols, t)
-    return n
-
-
-def _replay_traversal(engine: Engine, agent, cols: dict[str, np.ndarray], t: dict) -> None:
-    i0, i1 = int(t["trace_start"]), int(t["trace_end"])
-    steps = i1 - i0
-    stranded = not t["arrived"] and _stranded(cols, i1)
-    # as the vehicle process does: the states before each step, then the final state (the
-    # row after the steps); a strand after two or more steps drops the clipped last step
-    if stranded and steps >= 2:
-        idx = np.arange(i0, i1)
-    elif t["arrived"] or steps >= 1:
-        idx = np.arange(i0, min(i1 + 1, len(cols["t"])))
-    else:
-        return
-    if len(idx) < 2:
-        return
-    edge = (int(t["from_node"]), int(t["to_node"]))
-    v = cols["v"][idx]  # a copy (fancy indexing): the row is also the next edge's start
-    if t["arrived"] and t.get("arrival_speed") is not None:
-        v[-1] = t["arrival_speed"]  # the trace shows the vehicle at rest at the node
-    agent.sa0.update(edge, v, cols["soc"][idx])
-    if not t["arrived"]:
-        return  # DM0 keeps only trajectories that reached the node
-    pos = engine.world.positions
-    frame = EdgeFrame(
-        (float(pos[edge[0], 0]), float(pos[edge[0], 1])),
-        (float(pos[edge[1], 0]), float(pos[edge[1], 1])),
-    )
-    states = np.column_stack([cols["z"][idx], cols["y"][idx], cols["theta"][idx], v,
-                              cols["soc"][idx]])  # fmt: skip
-    inputs = np.column_stack([cols["a"][idx[:-1]], cols["delta"][idx[:-1]]])
-    ss = agent.dm0.safe_sets.setdefault(edge, SafeSet(agent.settings.ss_memory))
-    ss.length = frame.length
-    ss.add(StoredTrajectory(frame.to_edge(states), inputs))
-
-
-def _stranded(cols: dict[str, np.ndarray], row: int) -> bool:
-    return row < len(cols["soc"]) and float(cols["soc"][row]) <= 0.0
+        v = cols["v"][idx]  # a copy (fancy indexing): the row is also the next edge's start
+        if t["arrived"] and t.get("arrival_speed") is not None:
+            v[-1] = t["arrival_speed"]
+        states = np.column_stack([cols["z"][idx], cols["y"][idx], cols["theta"][idx], v,
+                                  cols["soc"][idx]])  # fmt: skip
+        inputs = np.column_stack([cols["a"][idx[:-1]], cols["delta"][idx[:-1]]])
+        stranded = not t["arrived"] and float(cols["soc"][idx[-1]]) <= 0.0
+        yield DrivenTraversal(
+            tr.vehicle, int(t["from_node"]), int(t["to_node"]), states, inputs, stranded
+        )
 
 
 def day_bounds(engine: Engine, day: int) -> list[tuple[int, int, EdgeDayBounds]]:

@@ -8,6 +8,7 @@ import numpy as np
 
 from controllers.dm0 import DecisionMaker0
 from controllers.dynamics import SOC, V
+from controllers.frame import EdgeFrame
 from controllers.sa0 import SituationalAwareness0
 from controllers.settings import Level0Settings
 from controllers.signals import BatchPlan, EdgeTrajectory, Plan0
@@ -51,3 +52,29 @@ class Level0Agent:
         """Arrival: SA0 learns α from the traversal (eq. alphaestimate), SS grows. Returns α̂."""
         self.dm0.end_edge(trajectory)
         return self.sa0.update(self._edge, trajectory.states[:, V], trajectory.states[:, SOC])
+
+    def finish_traversal(
+        self,
+        trajectory: EdgeTrajectory,
+        stranded: bool,
+        edge: Hashable | None = None,
+        frame: EdgeFrame | None = None,
+    ) -> float | None:
+        """What Level 0 learns from one traversal: the one home of the rule, for the engine,
+        the edge experiment and a restored history alike. Returns SA0's α̂ of the edge, or
+        None when nothing was learned.
+
+        Every step measured feeds SA0 (eq. alphaestimate), except the last step of a
+        traversal that emptied the battery (its SOC was clipped at 0, which would understate
+        α); DM0 keeps the trajectory in the edge's safe set only if it ended at the node.
+        ``edge``/``frame`` default to the edge begun last, which this closes.
+        """
+        if edge is None or frame is None:
+            edge, frame = self.dm0.close_edge()
+        states, inputs = np.asarray(trajectory.states), np.asarray(trajectory.inputs)
+        if stranded:
+            states, inputs = states[:-1], inputs[:-1]
+        if inputs.shape[0] < 1:
+            return None  # no step (the node was within tolerance at departure)
+        self.dm0.store(edge, frame, EdgeTrajectory(states, inputs))
+        return self.sa0.update(edge, states[:, V], states[:, SOC])

@@ -317,28 +317,39 @@ class DecisionMaker0:
 
     # -- end --------------------------------------------------------------------------------
     def end_edge(self, trajectory: EdgeTrajectory | None = None) -> StoredTrajectory | None:
-        """Grow SS of the edge with the executed trajectory if it reached the node.
+        """Close the edge begun last and :meth:`store` its executed trajectory.
 
-        Without ``trajectory`` the states seen by ``step`` are used (the engine passes the final
-        arrival state through ``trajectory`` or by calling ``record_arrival``)."""
+        Without ``trajectory`` the states seen by ``step`` are used."""
+        edge, frame = self.close_edge()
+        return self.store(edge, frame, trajectory if trajectory is not None else self.executed())
+
+    def close_edge(self) -> tuple[Hashable, EdgeFrame]:
+        """End the edge begun last (``step`` is refused until the next ``begin_edge``);
+        returns its key and frame."""
         if not self._active:
             raise RuntimeError("end_edge: call begin_edge first")
         self._active = False
-        if trajectory is None:
-            trajectory = self.executed()
+        return self._edge, self._frame
+
+    def store(
+        self, edge: Hashable, frame: EdgeFrame, trajectory: EdgeTrajectory
+    ) -> StoredTrajectory | None:
+        """SS^{r+1} = SS^r ∪ the trajectory (world frame) if it ends at the node of ``frame``:
+        a trajectory that never reached the node is not a safe one. Also for a traversal
+        driven before (a restored history), so no edge need be active."""
         states = np.asarray(trajectory.states, dtype=float)
         inputs = np.asarray(trajectory.inputs, dtype=float)
         if states.shape[0] != inputs.shape[0] + 1 or states.shape[0] < 2:
             raise ValueError("trajectory: need n+1 states and n inputs (n >= 1)")
-        if not self.is_arrived(states[-1]):
-            return None  # not a safe trajectory: it never reached the node
-        stored = StoredTrajectory(self._frame.to_edge(states), inputs)
-        self._ss.add(stored)
+        end, s = states[-1], self.settings
+        at_node = math.hypot(end[0] - frame.goal[0], end[1] - frame.goal[1]) <= s.node_tolerance
+        if not (at_node and end[V] <= s.stop_speed):
+            return None
+        ss = self.safe_sets.setdefault(edge, SafeSet(s.ss_memory))
+        ss.length = frame.length
+        stored = StoredTrajectory(frame.to_edge(states), inputs)
+        ss.add(stored)
         return stored
-
-    def record_arrival(self, state: np.ndarray) -> None:
-        """Append the final (arrival) state, which ``step`` never sees."""
-        self._executed.append(np.asarray(state, dtype=float))
 
     def executed(self) -> EdgeTrajectory:
         return EdgeTrajectory(np.array(self._executed), np.array(self._inputs).reshape(-1, NU))

@@ -16,8 +16,6 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
-import numpy as np
-
 from planners.clustering import cluster_customers, dissimilarity
 from planners.problem import NodeKind, ProblemData
 from planners.reach import unservable_customers
@@ -310,8 +308,3 @@ class DecisionMaker1:
                     improved = True
                     break
         return groups, routes
-
-
-def fleet_served(plan: FleetPlan) -> np.ndarray:
-    """Customers served per vehicle (a convenience for reports)."""
-    return np.array([len(p.served) for p in plan.plans])

@@ -104,12 +104,7 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
         states, inputs = np.array(xs), np.array(us).reshape(-1, 2)
         arrived = not stranded and agent.is_arrived(x)
         counters = agent.dm0.counters
-        if not stranded and inputs.shape[0] >= 1:  # (none: at the node on departure)
-            agent.end_edge(EdgeTrajectory(states, inputs))
-        elif stranded and inputs.shape[0] >= 2:
-            # as the engine does: SA0 learns from the steps before the strand, the last one
-            # was clipped at SOC 0 and would understate α
-            agent.end_edge(EdgeTrajectory(states[:-1], inputs[:-1]))
+        agent.finish_traversal(EdgeTrajectory(states, inputs), stranded)  # as the engine does
         n = inputs.shape[0]
         out.append(
             {

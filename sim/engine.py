@@ -11,12 +11,15 @@ daily α and every solver are deterministic.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import numpy as np
 import simpy
 
 from controllers.agent import Level0Agent
+from controllers.frame import EdgeFrame
+from controllers.signals import EdgeTrajectory
 from planners.dm1 import DecisionMaker1
 from planners.sa1 import SituationalAwareness1
 from planners.signals import EdgeObservation, VehiclePlan, VehicleState
@@ -34,6 +37,31 @@ from sim.vehicle import DayContext, vehicle_process
 from sim.world import generate_world, planning_problem  # planning_problem: re-exported
 
 ProgressCallback = Callable[[DayResult], None]
+
+
+@dataclass(frozen=True, slots=True)
+class EdgeSample:
+    """One ô1 that SA1 learned: the edge's time and energy on ``day`` by ``vehicle``."""
+
+    day: int
+    vehicle: int
+    from_node: int
+    to_node: int
+    time: float
+    energy: float
+
+
+@dataclass(frozen=True, slots=True)
+class DrivenTraversal:
+    """One traversal as the vehicle handed it to Level 0 at its end (world frame): n+1
+    states [z, y, θ, v, soc] (the last one the state at the end) and n inputs [a, δ]."""
+
+    vehicle: int
+    from_node: int
+    to_node: int
+    states: np.ndarray
+    inputs: np.ndarray
+    stranded: bool
 
 
 class Engine:
@@ -57,6 +85,32 @@ class Engine:
         self.edges: dict[str, EdgeLearning] = {}
         self._day = 0
         self._planning_s = 0.0
+
+    def restore(self, samples: Iterable[EdgeSample], driven: Iterable[DrivenTraversal]) -> int:
+        """Give a fresh engine the learning of days driven before (a resumed or continued
+        run); returns the number of SA1 samples.
+
+        SA1 gets every ô1 in the order given (so m̂1 is the one at the end of those days);
+        each vehicle's Level 0 learns each traversal as at the end of the edge
+        (``Level0Agent.finish_traversal``: SA0's α̂ and DM0's safe sets).
+        """
+        n = 0
+        for o in samples:
+            self.sa1.add_sample(o.from_node, o.to_node, o.time, o.energy)
+            i, j = self.sa1.edge_key(o.from_node, o.to_node)
+            rec = self.edges.setdefault(f"{i}-{j}", EdgeLearning(i, j))
+            rec.observations.append((o.day, o.vehicle, o.time, o.energy))
+            n += 1
+        pos = self.world.positions
+        for d in driven:
+            if d.vehicle >= len(self.agents):
+                continue  # a continuation with a smaller fleet
+            a, b = pos[d.from_node], pos[d.to_node]
+            frame = EdgeFrame((float(a[0]), float(a[1])), (float(b[0]), float(b[1])))
+            edge = (d.from_node, d.to_node)
+            driven_edge = EdgeTrajectory(d.states, d.inputs)
+            self.agents[d.vehicle].finish_traversal(driven_edge, d.stranded, edge, frame)
+        return n
 
     # -- Level 1 event at a node arrival ------------------------------------------------------
     def on_arrival(

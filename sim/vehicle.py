@@ -227,13 +227,7 @@ def vehicle_process(
         states, inputs = np.array(xs), np.array(us, dtype=float).reshape(-1, 2)
         fallbacks = agent.dm0.counters.total + fallbacks_before
         t0 = time.perf_counter()
-        if arrived and len(us) >= 1:  # (none: the node was within tolerance at departure)
-            agent.end_edge(EdgeTrajectory(states, inputs))
-        elif stranded and len(us) >= 2:
-            # the data measured up to the strand still feed SA0; the last step is clipped at 0
-            agent.end_edge(EdgeTrajectory(states[:-1], inputs[:-1]))
-        elif not stranded and len(us) >= 1:  # late: every step is a true measurement
-            agent.end_edge(EdgeTrajectory(states, inputs))
+        agent.finish_traversal(EdgeTrajectory(states, inputs), stranded)
         ctx.timers["level0"] += time.perf_counter() - t0
         traversals.append(
             Traversal(
