@@ -23,7 +23,7 @@ from controllers.frame import EdgeFrame
 from controllers.lmpc import LMPC
 from controllers.safe_set import SafeSet, StoredTrajectory
 from controllers.settings import Level0Settings
-from controllers.signals import BatchPlan, EdgeTrajectory, FallbackCounters, Plan0, PlanStatus0
+from controllers.signals import BatchPlan, EdgeTrajectory, FallbackCounters, Plan0
 
 _BATCH: dict[str, BatchOCP] = {}
 _NN_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0])  # z [m], y [m], θ [rad], v [m/s]
@@ -353,17 +353,6 @@ class DecisionMaker0:
 
     def executed(self) -> EdgeTrajectory:
         return EdgeTrajectory(np.array(self._executed), np.array(self._inputs).reshape(-1, NU))
-
-    def plan_status(self) -> PlanStatus0:
-        """π̂0(k): executed states so far plus the forecast of the latest plan."""
-        forecast = self._last[3].states() if self._last else self.batch_plan.states
-        return PlanStatus0(
-            executed=np.array(self._executed).reshape(-1, NX),
-            forecast=forecast,
-            deadline_violated=self.batch_plan.deadline_violated,
-            soc_violated=self.batch_plan.soc_violated,
-            fallbacks=self.counters,
-        )
 
     def force_failures(self, steps: Iterable[int]) -> None:
         """Test hook: the LMPC solves at these step indices are treated as failed."""

@@ -7,7 +7,6 @@ from collections.abc import Hashable
 import numpy as np
 
 from controllers.dynamics import DT
-from controllers.signals import Model0, Observation0, StateEstimate0
 
 
 def least_squares_alpha(v: np.ndarray, soc: np.ndarray, dt: float = DT) -> float | None:
@@ -29,7 +28,8 @@ def least_squares_alpha(v: np.ndarray, soc: np.ndarray, dt: float = DT) -> float
 
 
 class SituationalAwareness0:
-    """SA0 of one vehicle: state estimate and the per-edge model m̂0 (its α̂)."""
+    """SA0 of one vehicle: the per-edge α̂ of the model m̂0 (the state estimate x̂0 is the
+    measured state: a full, noise-free observation)."""
 
     def __init__(self, alpha_prior: float = 0.5, dt: float = DT) -> None:
         if not alpha_prior > 0:
@@ -39,16 +39,9 @@ class SituationalAwareness0:
         self._alpha_hat: dict[Hashable, float] = {}
         self._history: dict[Hashable, list[float]] = {}
 
-    def estimate(self, observation: Observation0) -> StateEstimate0:
-        """x̂0(k): the state is measured fully and without noise in this plant."""
-        return StateEstimate0(observation.k, observation.state)
-
     def alpha_hat(self, edge: Hashable) -> float:
         """α̂ of ``edge``: the prior α_max until the edge has been driven once."""
         return self._alpha_hat.get(edge, self.alpha_prior)
-
-    def model(self, edge: Hashable, v_max: float) -> Model0:
-        return Model0(self.alpha_hat(edge), self.dt, v_max)
 
     def measured(self, edge: Hashable) -> list[float]:
         """The α^r measured on ``edge`` so far, oldest first."""

@@ -1,38 +1,16 @@
-"""Signals of Level 0 (Sec. III): observation ô0, state estimate x̂0, model m̂0, plan π0, plan
-status π̂0. Plain dataclasses and numpy arrays, because the engine passes them every step."""
+"""Signals of Level 0 (Sec. III) that cross the engine's interface: the batch plan, π0 of
+every step, the fallback counters and the executed trajectory. Plain dataclasses and numpy
+arrays, because the engine passes them every step. ô0 = x̂0 is the measured state itself (a
+full, noise-free observation) and m̂0 the Euler model with SA0's α̂ (``alpha_hat``), so they
+need no type of their own."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from controllers.frame import EdgeFrame
-
-
-@dataclass(frozen=True, slots=True)
-class Observation0:
-    """ô0: what the vehicle measures at step k (full state, world frame)."""
-
-    k: int
-    state: np.ndarray
-
-
-@dataclass(frozen=True, slots=True)
-class StateEstimate0:
-    """x̂0(k) = [z, y, θ, v, soc], world frame."""
-
-    k: int
-    state: np.ndarray
-
-
-@dataclass(frozen=True, slots=True)
-class Model0:
-    """m̂0: Euler model of eq. (CTdyn) with the conservative α̂ of eq. (alphaestimate)."""
-
-    alpha_hat: float
-    dt: float
-    v_max: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,17 +85,6 @@ class Plan0:
         soc_n = self.head_states[-1, 4]
         tail[:, 4] = soc_n - self.alpha_hat * (self.tail_dist[0] - self.tail_dist)
         return self.frame.to_world(np.vstack([self.head_states, tail[1:]]))
-
-
-@dataclass(slots=True)
-class PlanStatus0:
-    """π̂0(k): executed states since departure, the forecast of the rest, and status flags."""
-
-    executed: np.ndarray
-    forecast: np.ndarray
-    deadline_violated: bool
-    soc_violated: bool
-    fallbacks: FallbackCounters = field(default_factory=FallbackCounters)
 
 
 @dataclass(frozen=True, slots=True)
