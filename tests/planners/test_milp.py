@@ -11,10 +11,14 @@ from planners.milp import solve_fleet_milp
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_plan, evaluate_route
 
+# bench_level1's 20 small instances but the four whose MILP takes 4–17 s (seeds 0, 2, 12,
+# 18): the fast test loop stays fast, the benchmark keeps all 20
+QUICK_SEEDS = [s for s in range(20) if s not in (0, 2, 12, 18)]
 
-def test_heuristic_matches_milp_on_20_small_instances() -> None:
+
+def test_heuristic_matches_milp_on_small_instances() -> None:
     same, within, charged = 0, 0, 0
-    for seed in range(20):
+    for seed in QUICK_SEEDS:
         problem = small_instance(seed)
         exact = solve_fleet_milp(problem)
         assert exact.optimal
@@ -30,9 +34,9 @@ def test_heuristic_matches_milp_on_20_small_instances() -> None:
             assert plan.total_time >= exact.total_time - 1e-6
             within += plan.total_time <= 1.05 * exact.total_time
         charged += any(sum(r.charge_times) > 0 for r in exact.routes)
-    assert same >= 18
+    assert same >= len(QUICK_SEEDS) - 2
     assert within == same
-    assert charged >= 5  # energy binds on a good share of the instances
+    assert charged >= 4  # energy binds on a good share of the instances
 
 
 def test_heuristic_against_milp_on_triangle_violating_instances() -> None:
