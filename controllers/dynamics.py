@@ -87,6 +87,8 @@ class Constraints:
         return np.clip(u, lo, hi)
 
 
-def wrap_angle(theta: float) -> float:
-    """Map an angle to [-π, π): headings are periodic, eq. (CTcons) bounds the representative."""
-    return (theta + math.pi) % (2.0 * math.pi) - math.pi
+def wrap_angle(theta: Any) -> Any:
+    """Map an angle (a float or an array of them) to [-π, π): headings are periodic, eq.
+    (CTcons) bounds the representative. (numpy's remainder and Python's float % agree bit
+    for bit: both take fmod and shift it to the divisor's sign.)"""
+    return (theta + np.pi) % (2.0 * np.pi) - np.pi

@@ -12,11 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.dynamics import THETA
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+from controllers.dynamics import THETA, wrap_angle
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,7 +40,7 @@ class EdgeFrame:
         dz, dy = x[..., 0] - self.origin[0], x[..., 1] - self.origin[1]
         out[..., 0] = c * dz + s * dy
         out[..., 1] = -s * dz + c * dy
-        out[..., THETA] = _wrap(x[..., THETA] - self.phi)
+        out[..., THETA] = wrap_angle(x[..., THETA] - self.phi)
         return out
 
     def to_world(self, x: np.ndarray) -> np.ndarray:
@@ -54,5 +50,5 @@ class EdgeFrame:
         out = x.copy()
         out[..., 0] = self.origin[0] + c * x[..., 0] - s * x[..., 1]
         out[..., 1] = self.origin[1] + s * x[..., 0] + c * x[..., 1]
-        out[..., THETA] = _wrap(x[..., THETA] + self.phi)
+        out[..., THETA] = wrap_angle(x[..., THETA] + self.phi)
         return out
