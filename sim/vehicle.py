@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Generator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import simpy
@@ -22,7 +22,7 @@ from controllers.agent import Level0Agent
 from controllers.dynamics import SOC, Constraints
 from controllers.signals import EdgeTrajectory
 from planners.charging import charge_at
-from planners.signals import EdgeObservation, VehiclePlan
+from planners.signals import EdgeObservation, Stop, VehiclePlan
 from sim.plant import Plant
 from sim.results import PlanRecord, Trace, Traversal, VehicleDay, Visit
 from sim.world import NodeKind, World
@@ -114,6 +114,175 @@ class _TraceBuffer:
         )
 
 
+@dataclass
+class _Day:
+    """One vehicle's day in progress: its state, day clock, trace and what it recorded."""
+
+    env: simpy.Environment
+    vehicle: int
+    agent: Level0Agent
+    ctx: DayContext
+    x: np.ndarray
+    plans: list[PlanRecord]
+    visits: list[Visit]
+    buf: _TraceBuffer = field(default_factory=_TraceBuffer)
+    traversals: list[Traversal] = field(default_factory=list)
+    divergences: list[str] = field(default_factory=list)
+    served: list[int] = field(default_factory=list)
+    stranded: bool = False
+    late: bool = False
+    min_soc: float = math.inf
+    # The day clock: time since the last wait plus whole control steps. Not env.now minus the
+    # day's start: env.now runs on through every day of the run, and its rounding grows with
+    # it (1e-8 s by day 1000, enough to mark late a vehicle back exactly at the limit).
+    clock_base: float = 0.0
+    clock_steps: int = 0
+
+    def now(self) -> float:
+        return self.clock_base + self.clock_steps * self.agent.settings.dt
+
+    def record(self, u=(0.0, 0.0), edge=(-1, -1), pi0=(math.nan, math.nan)) -> None:
+        if self.ctx.record_traces:
+            self.buf.add(self.now(), self.x, u, edge, pi0)
+
+
+def _charge(day: _Day, stop: Stop) -> Generator[simpy.Event, None, None]:
+    """Charging at ``stop``: one timed wait (no stepping), cut at the time limit (late)."""
+    cfg, x = day.ctx.world.config, day.x
+    duration, _ = charge_at(stop, float(x[SOC]), cfg.charge_rate, cfg.battery, cfg.charging)
+    wait = min(duration, max(cfg.time_limit - day.now(), 0.0))
+    if wait > 0:
+        yield day.env.timeout(wait)
+        day.clock_base, day.clock_steps = day.now() + wait, 0
+    x[SOC] = min(cfg.battery, x[SOC] + cfg.charge_rate * wait)
+    day.visits[-1].charge_time = wait
+    day.record()
+    day.late = wait < duration
+
+
+def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Traversal]:
+    """The edge a_node → nxt.node with Level 0 on the true plant, one ``env.timeout(dt)`` per
+    control step, until arrival, an empty battery (stranded) or the time limit (late); a
+    stall at rest off the node re-plans the edge (Level 0 restart, counted). Level 0 learns
+    from the traversal at its end; returns its record."""
+    ctx, agent, s = day.ctx, day.agent, day.agent.settings
+    world, cfg, dt, buf = ctx.world, ctx.world.config, s.dt, day.buf
+    pos = world.positions
+    b_node = nxt.node
+    edge = (a_node, b_node)
+    v_max = float(world.v_limit[a_node, b_node])
+    alpha_true = float(ctx.alpha[a_node, b_node])
+    plant = Plant(alpha_true, Constraints(v_max, s.a_max, s.delta_max), dt)
+    budget = nxt.k_ref - day.now()
+    t0 = time.perf_counter()
+    alpha_hat = agent.sa0.alpha_hat(edge)
+    goal = (float(pos[b_node, 0]), float(pos[b_node, 1]))
+    origin = (float(pos[a_node, 0]), float(pos[a_node, 1]))
+    soc_goal = min(max(nxt.soc_ref, 0.0), cfg.battery)
+    bp = agent.begin_edge(edge, day.x.copy(), goal, soc_goal, v_max, max(budget, dt), origin)
+    ctx.timers["level0"] += time.perf_counter() - t0
+    x = day.x
+    depart, soc0, i0 = day.now(), float(x[SOC]), len(buf)
+    leg_start = depart  # when Level 0's step count k started (departure or last restart)
+    xs, us = [x.copy()], []
+    arrived = False
+    rest, restarts, fallbacks_before = 0, 0, 0
+    while True:
+        t0 = time.perf_counter()
+        if agent.is_arrived(x):
+            ctx.timers["level0"] += time.perf_counter() - t0
+            arrived = True
+            break
+        u, pi0 = agent.step(x)
+        t1 = time.perf_counter()
+        x = day.x = plant.step(x, u)
+        t2 = time.perf_counter()
+        ctx.timers["level0"] += t1 - t0
+        ctx.timers["plant"] += t2 - t1
+        if ctx.record_traces:
+            buf.add(day.now(), xs[-1], (float(u[0]), float(u[1])), edge,
+                    (leg_start + pi0.arrival_step * dt, pi0.soc_arrival))  # fmt: skip
+        xs.append(x.copy())
+        us.append(u)
+        yield day.env.timeout(dt)
+        day.clock_steps += 1
+        day.min_soc = min(day.min_soc, float(x[SOC]))
+        rest = rest + 1 if x[3] <= s.stop_speed else 0
+        if rest >= STALL_STEPS and restarts < MAX_RESTARTS and not agent.is_arrived(x):
+            # Level 0 came to rest off the node (e.g. its plan ended just outside the
+            # tolerance): re-plan the edge from here (a Level 0 re-plan, counted)
+            t0 = time.perf_counter()
+            fallbacks_before += agent.dm0.counters.total
+            agent.begin_edge(edge, x.copy(), goal, soc_goal, v_max,
+                             max(nxt.k_ref - day.now(), dt), origin)  # fmt: skip
+            ctx.timers["level0"] += time.perf_counter() - t0
+            rest, restarts = 0, restarts + 1
+            leg_start = day.now()  # begin_edge counts π0's arrival_step from here
+        if x[SOC] <= 0.0:
+            day.stranded = True
+            break
+        if day.now() > cfg.time_limit + 1e-9:
+            day.late = True
+            break
+    states, inputs = np.array(xs), np.array(us, dtype=float).reshape(-1, 2)
+    fallbacks = agent.dm0.counters.total + fallbacks_before
+    t0 = time.perf_counter()
+    agent.finish_traversal(EdgeTrajectory(states, inputs), day.stranded)
+    ctx.timers["level0"] += time.perf_counter() - t0
+    traversal = Traversal(
+        day=ctx.day,
+        vehicle=day.vehicle,
+        from_node=a_node,
+        to_node=b_node,
+        depart_time=depart,
+        alpha_true=alpha_true,
+        alpha_hat=alpha_hat,
+        soc_ref=float(nxt.soc_ref),
+        planned_time=bp.planned_time,
+        planned_energy=soc0 - bp.soc_arrival,
+        executed_time=len(us) * dt,
+        executed_energy=soc0 - float(x[SOC]),
+        arrived=arrived,
+        deadline_violated=bp.deadline_violated,
+        soc_violated=bp.soc_violated,
+        soc_relaxed=bp.soc_relaxed,
+        fallbacks=fallbacks,
+        restarts=restarts,
+        trace_start=i0,
+        trace_end=len(buf),
+        plan_t=np.arange(bp.steps + 1) * dt,
+        plan_soc=bp.states[:, SOC].copy(),
+        arrival_speed=float(x[3]) if arrived else None,
+    )
+    day.traversals.append(traversal)
+    if day.stranded and ctx.on_strand is not None:
+        est = whole_edge_estimate(day.vehicle, edge, np.asarray(origin), np.asarray(goal), x,
+                                  len(us) * dt, soc0 - float(x[SOC]), day.now())  # fmt: skip
+        ctx.on_strand(day.vehicle, est)
+    return traversal
+
+
+def _arrive(day: _Day, tr: Traversal, nxt: Stop, plan: VehiclePlan) -> VehiclePlan | None:
+    """At the node: the vehicle stops there, the visit is recorded and Level 1 gets ô1 (SA1,
+    the divergence test, a re-plan when the mode asks). Returns the new plan, if any."""
+    x, b_node = day.x, tr.to_node
+    x[3] = 0.0  # at rest (v ≤ stop_speed): the vehicle stops at the node
+    day.record()
+    if day.ctx.world.kinds[b_node] is NodeKind.CUSTOMER and b_node not in day.served:
+        day.served.append(b_node)
+    now, soc = day.now(), float(x[SOC])
+    day.visits.append(Visit(b_node, nxt.soc_ref, nxt.k_ref, soc, now))
+    obs = EdgeObservation(day.vehicle, tr.from_node, b_node, tr.executed_time,
+                          tr.executed_energy, soc, now)  # fmt: skip
+    remaining = [c for c in plan.served if c not in day.served]
+    new_plan, reasons = day.ctx.on_arrival(day.vehicle, obs, remaining)
+    if reasons:
+        day.divergences.append(f"t={now:.1f}s at {b_node}: {reasons}")
+    if new_plan is not None:
+        day.plans.append(plan_record(new_plan, now, reasons))
+    return new_plan
+
+
 def vehicle_process(
     env: simpy.Environment,
     vehicle: int,
@@ -122,183 +291,53 @@ def vehicle_process(
     ctx: DayContext,
     out: list[VehicleDay],
 ) -> Generator[simpy.Event, None, None]:
-    """Drive ``plan`` for one day; append the :class:`VehicleDay` record to ``out``."""
-    world, cfg, s = ctx.world, ctx.world.config, agent.settings
-    dt = s.dt
-    pos = world.positions
-    depot = 0
-    limit = cfg.time_limit
+    """Drive ``plan`` for one day (charge, drive the edge, arrive, stop by stop); append the
+    :class:`VehicleDay` record to ``out``."""
+    cfg, pos, depot = ctx.world.config, ctx.world.positions, 0
     x = np.array([pos[depot, 0], pos[depot, 1], 0.0, 0.0, cfg.battery])
-    buf = _TraceBuffer()
-    plans = [plan_record(plan, 0.0, "day start")]
-    visits = [Visit(depot, plan.stops[0].soc_ref, plan.stops[0].k_ref, x[SOC], 0.0)]
-    traversals: list[Traversal] = []
-    divergences: list[str] = []
-    served: list[int] = []
-    stranded = late = False
-    min_soc = float(x[SOC])
+    day = _Day(
+        env, vehicle, agent, ctx, x,
+        plans=[plan_record(plan, 0.0, "day start")],
+        visits=[Visit(depot, plan.stops[0].soc_ref, plan.stops[0].k_ref, x[SOC], 0.0)],
+        min_soc=float(x[SOC]),
+    )  # fmt: skip
     k = 0  # index of the current stop in the plan in force
-
-    # The day clock: time since the last wait plus whole control steps. Not env.now minus the
-    # day's start: env.now runs on through every day of the run, and its rounding grows with
-    # it (1e-8 s by day 1000, enough to mark late a vehicle back exactly at the limit).
-    clock_base, clock_steps = 0.0, 0
-
-    def now() -> float:
-        return clock_base + clock_steps * dt
-
-    def record(u=(0.0, 0.0), edge=(-1, -1), pi0=(math.nan, math.nan)) -> None:
-        if ctx.record_traces:
-            buf.add(now(), x, u, edge, pi0)
-
-    record()
+    day.record()
     while k + 1 < len(plan.stops):
-        a_node, stop = plan.stops[k].node, plan.stops[k]
-        # -- charging: one timed wait (no stepping), cut at the time limit ----------------
+        stop = plan.stops[k]
         if stop.charge_time > 0:
-            duration, _ = charge_at(stop, float(x[SOC]), cfg.charge_rate, cfg.battery,
-                                    cfg.charging)  # fmt: skip
-            wait = min(duration, max(limit - now(), 0.0))
-            if wait > 0:
-                yield env.timeout(wait)
-                clock_base, clock_steps = now() + wait, 0
-            x[SOC] = min(cfg.battery, x[SOC] + cfg.charge_rate * wait)
-            visits[-1].charge_time = wait
-            record()
-            if wait < duration:
-                late = True
+            yield from _charge(day, stop)
+            if day.late:
                 break
-        # -- drive the edge with Level 0 on the true plant --------------------------------
-        b_node, nxt = plan.stops[k + 1].node, plan.stops[k + 1]
-        edge = (a_node, b_node)
-        v_max = float(world.v_limit[a_node, b_node])
-        alpha_true = float(ctx.alpha[a_node, b_node])
-        plant = Plant(alpha_true, Constraints(v_max, s.a_max, s.delta_max), dt)
-        budget = nxt.k_ref - now()
-        t0 = time.perf_counter()
-        alpha_hat = agent.sa0.alpha_hat(edge)
-        goal = (float(pos[b_node, 0]), float(pos[b_node, 1]))
-        origin = (float(pos[a_node, 0]), float(pos[a_node, 1]))
-        soc_goal = min(max(nxt.soc_ref, 0.0), cfg.battery)
-        bp = agent.begin_edge(edge, x.copy(), goal, soc_goal, v_max, max(budget, dt), origin)
-        ctx.timers["level0"] += time.perf_counter() - t0
-        depart, soc0, i0 = now(), float(x[SOC]), len(buf)
-        leg_start = depart  # when Level 0's step count k started (departure or last restart)
-        xs, us = [x.copy()], []
-        arrived = False
-        rest, restarts, fallbacks_before = 0, 0, 0
-        while True:
-            t0 = time.perf_counter()
-            if agent.is_arrived(x):
-                ctx.timers["level0"] += time.perf_counter() - t0
-                arrived = True
-                break
-            u, pi0 = agent.step(x)
-            t1 = time.perf_counter()
-            x = plant.step(x, u)
-            t2 = time.perf_counter()
-            ctx.timers["level0"] += t1 - t0
-            ctx.timers["plant"] += t2 - t1
-            if ctx.record_traces:
-                buf.add(now(), xs[-1], (float(u[0]), float(u[1])), edge,
-                        (leg_start + pi0.arrival_step * dt, pi0.soc_arrival))  # fmt: skip
-            xs.append(x.copy())
-            us.append(u)
-            yield env.timeout(dt)
-            clock_steps += 1
-            min_soc = min(min_soc, float(x[SOC]))
-            rest = rest + 1 if x[3] <= s.stop_speed else 0
-            if rest >= STALL_STEPS and restarts < MAX_RESTARTS and not agent.is_arrived(x):
-                # Level 0 came to rest off the node (e.g. its plan ended just outside the
-                # tolerance): re-plan the edge from here (a Level 0 re-plan, counted)
-                t0 = time.perf_counter()
-                fallbacks_before += agent.dm0.counters.total
-                agent.begin_edge(edge, x.copy(), goal, soc_goal, v_max, max(nxt.k_ref - now(), dt),
-                                 origin)  # fmt: skip
-                ctx.timers["level0"] += time.perf_counter() - t0
-                rest, restarts = 0, restarts + 1
-                leg_start = now()  # begin_edge counts π0's arrival_step from here
-            if x[SOC] <= 0.0:
-                stranded = True
-                break
-            if now() > limit + 1e-9:
-                late = True
-                break
-        states, inputs = np.array(xs), np.array(us, dtype=float).reshape(-1, 2)
-        fallbacks = agent.dm0.counters.total + fallbacks_before
-        t0 = time.perf_counter()
-        agent.finish_traversal(EdgeTrajectory(states, inputs), stranded)
-        ctx.timers["level0"] += time.perf_counter() - t0
-        traversals.append(
-            Traversal(
-                day=ctx.day,
-                vehicle=vehicle,
-                from_node=a_node,
-                to_node=b_node,
-                depart_time=depart,
-                alpha_true=alpha_true,
-                alpha_hat=alpha_hat,
-                soc_ref=float(nxt.soc_ref),
-                planned_time=bp.planned_time,
-                planned_energy=soc0 - bp.soc_arrival,
-                executed_time=len(us) * dt,
-                executed_energy=soc0 - float(x[SOC]),
-                arrived=arrived,
-                deadline_violated=bp.deadline_violated,
-                soc_violated=bp.soc_violated,
-                soc_relaxed=bp.soc_relaxed,
-                fallbacks=fallbacks,
-                restarts=restarts,
-                trace_start=i0,
-                trace_end=len(buf),
-                plan_t=np.arange(bp.steps + 1) * dt,
-                plan_soc=bp.states[:, SOC].copy(),
-                arrival_speed=float(x[3]) if arrived else None,
-            )
-        )
-        if stranded and ctx.on_strand is not None:
-            est = whole_edge_estimate(vehicle, edge, np.asarray(origin), np.asarray(goal), x,
-                                      len(us) * dt, soc0 - float(x[SOC]), now())  # fmt: skip
-            ctx.on_strand(vehicle, est)
-        if not arrived:
-            record()
+        nxt = plan.stops[k + 1]
+        tr = yield from _drive(day, stop.node, nxt)
+        if not tr.arrived:
+            day.record()
             break
-        # -- node arrival: Level 1 event -------------------------------------------------
-        x[3] = 0.0  # at rest (v ≤ stop_speed): the vehicle stops at the node
-        record()
-        if world.kinds[b_node] is NodeKind.CUSTOMER and b_node not in served:
-            served.append(b_node)
-        visits.append(Visit(b_node, nxt.soc_ref, nxt.k_ref, float(x[SOC]), now()))
-        obs = EdgeObservation(
-            vehicle, a_node, b_node, len(us) * dt, soc0 - float(x[SOC]), float(x[SOC]), now()
-        )
-        remaining = [c for c in plan.served if c not in served]
-        new_plan, reasons = ctx.on_arrival(vehicle, obs, remaining)
-        if reasons:
-            divergences.append(f"t={now():.1f}s at {b_node}: {reasons}")
+        new_plan = _arrive(day, tr, nxt, plan)
         if new_plan is not None:
             plan, k = new_plan, 0
-            plans.append(plan_record(plan, now(), reasons))
         else:
             k += 1
-    returned = (not stranded and not late) and plan.stops[k].node == depot and k > 0
-    if not returned and not stranded and not late and k + 1 >= len(plan.stops):
+    fine = not day.stranded and not day.late
+    returned = fine and plan.stops[k].node == depot and k > 0
+    if not returned and fine and k + 1 >= len(plan.stops):
         returned = plan.stops[-1].node == depot
     out.append(
         VehicleDay(
             vehicle=vehicle,
-            plans=plans,
-            visits=visits,
-            traversals=traversals,
-            customers_planned=len(plans[0].served),
-            customers_served=len(served),
-            min_soc_planned=plans[0].min_soc,
-            min_soc_actual=min_soc,
-            stranded=stranded,
-            late=late,
+            plans=day.plans,
+            visits=day.visits,
+            traversals=day.traversals,
+            customers_planned=len(day.plans[0].served),
+            customers_served=len(day.served),
+            min_soc_planned=day.plans[0].min_soc,
+            min_soc_actual=day.min_soc,
+            stranded=day.stranded,
+            late=day.late,
             returned=returned,
-            end_time=now(),
-            divergences=divergences,
-            trace=buf.to_trace() if ctx.record_traces else None,
+            end_time=day.now(),
+            divergences=day.divergences,
+            trace=day.buf.to_trace() if ctx.record_traces else None,
         )
     )
