@@ -17,6 +17,8 @@ BACKENDS = {
     "rti + qpOASES": Level0Settings(backend="rti", qp_solver="qpoases"),
     "rti + OSQP": Level0Settings(backend="rti", qp_solver="osqp"),
     "IPOPT (converged)": Level0Settings(backend="ipopt"),
+    # the default LMPC with the batch OCP on fatrop instead of IPOPT (issue 19)
+    "rti + qpOASES, batch on fatrop": Level0Settings(batch_solver="fatrop"),
 }
 EDGES = [(30.0, 10.0, 0.0), (50.0, 8.0, 0.0), (120.0, 5.0, 0.0), (60.0, 6.0, 1.5)]
 ITERATIONS = 4
@@ -57,8 +59,8 @@ def main() -> None:
         f"Edges (length m, V_max m/s, heading rad): {EDGES}; {ITERATIONS} traversals each, "
         "true α = 0.3, SOC 100 → SOC_ref 20. LMPC = the solve alone, per control step, every "
         "traversal; step = the whole Level 0 step as the engine sees it (NN selection of the "
-        "safe set, solve, π0); batch = eq. (llocgen) per traversal (IPOPT, same for all rows); "
-        "T/T_min = executed time of the last traversal over the analytic bang-bang minimum.",
+        "safe set, solve, π0); batch = eq. (llocgen) per traversal (IPOPT; fatrop in the last "
+        "row); T/T_min = executed time of the last traversal over the analytic bang-bang minimum.",
         "",
         "| LMPC back end | LMPC median ms | LMPC p95 | LMPC p99 | LMPC max | step median ms | "
         "step p99 | batch median ms | batch max | T/T_min aligned (max) | T/T_min turning | "

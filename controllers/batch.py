@@ -83,6 +83,9 @@ class BatchOCP:
     def _solver(self, m: int) -> ca.Function:
         if m in self._solvers:
             return self._solvers[m]
+        if self.settings.batch_solver == "fatrop":
+            self._solvers[m] = self._fatrop_solver(m)
+            return self._solvers[m]
         s = self.settings
         t_f = ca.SX.sym("T")
         x = ca.SX.sym("x", NX, m + 1)
@@ -106,6 +109,71 @@ class BatchOCP:
         solver = ca.nlpsol(f"batch_{m}", "ipopt", nlp, opts)
         self._solvers[m] = solver
         return solver
+
+    def _fatrop_solver(self, m: int) -> ca.Function:
+        """The same problem stage by stage for fatrop's structure detection: variables
+        [x_k, T_k, u_k] per stage with T_{k+1} = T_k (T carried as a state, since fatrop needs
+        every constraint to couple at most two neighbouring stages), the same dynamics, end
+        rows and cost (docs/level0.md)."""
+        xs = [ca.SX.sym(f"x{k}", NX + 1) for k in range(m + 1)]
+        us = [ca.SX.sym(f"u{k}", NU) for k in range(m)]
+        x0 = ca.SX.sym("x0", NX)
+        length, alpha, soc_ref = ca.SX.sym("L"), ca.SX.sym("alpha"), ca.SX.sym("soc_ref")
+        w, g, eq = [], [], []
+        f = xs[m][NX]
+        for k in range(m + 1):
+            w.append(xs[k])
+            if k == 0:
+                g.append(xs[0][:NX] - x0)
+                eq += [True] * NX
+            if k < m:
+                w.append(us[k])
+                h = xs[k][NX] / m
+                f += 1e-5 * h * ca.sumsqr(us[k])
+                nxt = ca.vertcat(euler_step(xs[k][:NX], us[k], alpha, h), xs[k][NX])
+                g.append(xs[k + 1] - nxt)
+                eq += [True] * (NX + 1)
+        end = xs[m]
+        g += [end[0] - length, end[1], end[V], end[SOC] - soc_ref]
+        eq += [True, True, True, False]
+        nlp = {
+            "x": ca.veccat(*w),
+            "p": ca.veccat(x0, length, alpha, soc_ref),
+            "f": f,
+            "g": ca.veccat(*g),
+        }
+        # IPOPT's tolerance and iteration cap, so the two back ends compare like for like
+        ip = self.settings.ipopt_options
+        opts = {
+            "print_time": False,
+            "structure_detection": "auto",
+            "equality": eq,
+            "fatrop.print_level": 0,
+            "fatrop.tol": float(ip.get("tol", 1e-8)),
+            "fatrop.max_iter": int(ip.get("max_iter", 1000)),
+        }
+        return ca.nlpsol(f"batch_fatrop_{m}", "fatrop", nlp, opts)
+
+    def _pack(self, m: int, t: float, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """The decision vector (or its bounds) of the solver's layout from T, x (m+1 rows)
+        and u (m rows)."""
+        if self.settings.batch_solver == "fatrop":
+            stages = [np.concatenate([xs[k], [t], us[k]]) for k in range(m)]
+            return np.concatenate([*stages, xs[m], [t]])
+        return np.concatenate([[t], xs.ravel(), us.ravel()])
+
+    def _unpack(self, m: int, w: np.ndarray) -> tuple[float, np.ndarray]:
+        """T and the states (m+1 rows) of a decision vector of the solver's layout."""
+        if self.settings.batch_solver == "fatrop":
+            stage = NX + 1 + NU
+            xs = np.array([w[k * stage : k * stage + NX] for k in range(m + 1)])
+            return float(w[m * stage + NX]), xs
+        return float(w[0]), w[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
+
+    def _rows(self, m: int) -> int:
+        """Constraint rows of the solver's problem (the last is SOC_T >= SOC_ref)."""
+        per_stage = NX + 1 if self.settings.batch_solver == "fatrop" else NX
+        return NX + per_stage * m + 4
 
     def intervals_for(self, t_guess: float) -> int:
         s = self.settings
@@ -153,12 +221,12 @@ class BatchOCP:
         t_g, xs_g, us_g = self._guess(x0, length, v_max, m)
         xlo, xhi = cons.state_bounds()
         ulo, uhi = cons.input_bounds()
-        lbx = np.concatenate([[1e-3], np.tile(xlo, m + 1), np.tile(ulo, m)])
-        ubx = np.concatenate([[1e5], np.tile(xhi, m + 1), np.tile(uhi, m)])
-        ng = NX * (m + 1) + 4
+        lbx = self._pack(m, 1e-3, np.tile(xlo, (m + 1, 1)), np.tile(ulo, (m, 1)))
+        ubx = self._pack(m, 1e5, np.tile(xhi, (m + 1, 1)), np.tile(uhi, (m, 1)))
+        ng = self._rows(m)
         lbg, ubg = np.zeros(ng), np.zeros(ng)
         ubg[-1] = np.inf
-        x_init = np.concatenate([[t_g], xs_g.ravel(), us_g.ravel()])
+        x_init = self._pack(m, t_g, xs_g, us_g)
         solver = self._solver(m)
         t0 = time.perf_counter()
         # SOC_ref provably out of reach: the solve with SOC_T >= SOC_ref can only fail (after
@@ -190,8 +258,7 @@ class BatchOCP:
             t_star, xs, _ = self._guess(x0, length, v_max, fine)
             xs[-1, :2], xs[-1, V] = (length, 0.0), 0.0
         else:
-            t_star = float(sol[0])
-            xs = sol[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
+            t_star, xs = self._unpack(m, sol)
         states, inputs = self.resample(t_star, xs, cons, alpha_hat)
         # The flag says whether the *delivered* plan falls short of SOC_ref, beyond what
         # resampling onto the dt grid moves its arrival (≤ α̂ × ~7 mm measured): a free solve

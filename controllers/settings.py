@@ -16,6 +16,7 @@ from controllers.dynamics import A_MAX, DELTA_MAX, DT
 
 LmpcBackend = Literal["rti", "ipopt"]
 QpSolver = Literal["qpoases", "osqp", "proxqp"]
+BatchSolver = Literal["ipopt", "fatrop"]
 IpoptValue = float | int | str
 
 
@@ -129,6 +130,12 @@ class Level0Settings(BaseModel):
         default_factory=lambda: {"print_level": 0, "tol": 1e-6, "max_iter": 200},
         description="Options passed to IPOPT (as 'ipopt.<name>') for the batch OCP and LMPC; "
         "checked by IPOPT when the settings are validated (unknown names, bad values).",
+    )
+    batch_solver: BatchSolver = Field(
+        "ipopt",
+        description="NLP solver of the batch OCP: 'ipopt' (general sparse interior point) or "
+        "'fatrop' (structure-exploiting, the problem stage by stage; bench/bench_level0.py "
+        "compares them).",
     )
     batch_intervals: tuple[int, ...] = Field(
         (25, 50, 100, 200),

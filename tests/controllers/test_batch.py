@@ -118,3 +118,27 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
     finally:
         timer.cancel()
     assert time.perf_counter() - t0 < 3.0  # the first solve alone runs ~4 s
+
+
+@pytest.mark.parametrize(
+    ("x0", "length", "v_max", "alpha", "soc_ref"),
+    [
+        ([0, 0, 0.5, 0, 100.0], 50.0, 8.0, 0.3, 20.0),
+        ([0, 0, 2.5, 0, 100.0], 60.0, 6.0, 0.3, 50.0),  # turning on the spot first
+        ([0, 0, 0, 0, 60.0], 50.0, 8.0, 0.5, 40.0),  # SOC_ref out of reach
+        ([0, 0, 0, 0, 100.0], 17.0, 3.0, 0.3, 20.0),
+    ],
+)
+def test_fatrop_solves_the_same_batch_problem_as_ipopt(
+    x0: list[float], length: float, v_max: float, alpha: float, soc_ref: float
+) -> None:
+    # the same problem laid out stage by stage (T carried as a state), the same tolerance
+    x = np.array(x0)
+    a = BatchOCP(Level0Settings(batch_solver="ipopt")).solve(x, length, v_max, alpha, soc_ref)
+    b = BatchOCP(Level0Settings(batch_solver="fatrop")).solve(x, length, v_max, alpha, soc_ref)
+    assert not a["solver_failed"] and not b["solver_failed"]
+    assert b["time_continuous"] == pytest.approx(a["time_continuous"], abs=1e-3)
+    assert abs(len(b["inputs"]) - len(a["inputs"])) <= 1  # within one step of the dt grid
+    for flag in ("soc_violated", "soc_relaxed", "deadline_violated"):
+        assert a[flag] == b[flag], flag
+    np.testing.assert_allclose(b["states"][-1], a["states"][-1], atol=0.05)
