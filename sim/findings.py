@@ -20,8 +20,9 @@ Each criterion is one function of one run (:func:`day1_ok`, :func:`rises`, :func
 :func:`fails_by`) or of two runs of one world (:func:`faster`, :func:`fewer_failures`), so
 :func:`paper_findings` (one world) and ``sim.study`` (rates over many worlds, any P_E) decide
 alike. A check a run is too short to decide (``rise`` before day 6, ``fast`` before day 7,
-``fail`` without a failure before day 14, ``safe`` without one before day 20) or that needs a
-run not given (``ondiv``) is ``None``, not a pass or a fail.
+``fail`` without a failure before day 14, ``safe`` without one before day 20, ``ondiv`` with
+no failure in either run) or that needs a run not given (``ondiv``) is ``None``, not a pass or
+a fail.
 """
 
 from __future__ import annotations
@@ -134,11 +135,13 @@ def common_days(d: RunOutline, b: RunOutline) -> int:
     return min(len(d.failures), len(b.failures))
 
 
-def fewer_failures(d: RunOutline, b: RunOutline) -> bool:
-    """``ondiv``: ``d`` failed fewer vehicle-days than ``b`` over the days both ran (two
-    given runs always decide it: none failing on no common day is not fewer)."""
+def fewer_failures(d: RunOutline, b: RunOutline) -> bool | None:
+    """``ondiv``: ``d`` failed fewer vehicle-days than ``b`` over the days both ran; None when
+    neither failed on those days (0 vs 0 shows nothing about re-planning, as ``fail`` without
+    a failure is undecided)."""
     m = common_days(d, b)
-    return sum(d.failures[:m]) < sum(b.failures[:m])
+    nd, nb = sum(d.failures[:m]), sum(b.failures[:m])
+    return None if nd == nb == 0 else nd < nb
 
 
 @dataclass(frozen=True)
@@ -200,5 +203,6 @@ def paper_findings(
         passed["ondiv"] = fewer_failures(d, b)
         measured["ondiv"] = (
             f"{nd} failed ({sd} out of charge) with on_divergence, {nv} ({sv}) with never"
+            f" over the {m} day{'' if m == 1 else 's'} both ran"
         )
     return Findings(passed, measured)

@@ -63,9 +63,10 @@ def test_ondiv_counts_every_failure_not_only_strands() -> None:
     assert late.passed["ondiv"] is False
     assert (
         late.measured["ondiv"] == "2 failed (1 out of charge) with on_divergence, 2 (2) with never"
+        " over the 20 days both ran"
     )
     # over the days both ran: a run that stopped early is not better for it
-    assert not paper_findings(a, never, _run([12] * 2)).passed["ondiv"]  # 0 vs 0 by day 2
+    assert paper_findings(a, never, _run([12] * 2)).passed["ondiv"] is None  # 0 vs 0 by day 2
     assert paper_findings(a, never, _run([12] * 5)).passed["ondiv"]  # 0 vs 1 by day 5
 
 
@@ -75,3 +76,15 @@ def test_safe_is_about_the_first_20_days() -> None:
     assert f.passed["safe"] is True
     assert f.measured["safe"] == "0 vehicle-days out of charge in 20 days"
     assert paper_findings(_run([12] * 25, strand_days=(20,)), b).passed["safe"] is False
+
+
+def test_ondiv_with_no_failure_in_either_run_is_undecided() -> None:
+    """0 vs 0 failed vehicle-days says nothing about re-planning: undecided, as ``fail``."""
+    a, never, ondiv = _run([12] * 5), _run([12] * 5), _run([12] * 3)
+    f = paper_findings(a, never, ondiv)
+    assert f.passed["ondiv"] is None
+    assert f.measured["ondiv"].endswith("0 (0) with never over the 3 days both ran")
+    assert f.lines()[-1].startswith("– ondiv")
+    # one failure on either side decides it
+    assert paper_findings(a, _run([12] * 5, strand_days=(2,)), ondiv).passed["ondiv"] is True
+    assert paper_findings(a, never, _run([12] * 3, late_days=(1,))).passed["ondiv"] is False
