@@ -16,9 +16,17 @@ from pydantic import ValidationError
 from sqlalchemy import case, func, insert, literal, select, true
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
-from app.db.models import DB_INT_MAX, BigInt, EdgeObservationRow, EventRow, RunRow, WorldRow
+from app.db.models import (
+    DB_INT_MAX,
+    BigInt,
+    DayRow,
+    EdgeObservationRow,
+    EventRow,
+    RunRow,
+    WorldRow,
+)
 from app.errors import Conflict, InvalidInput, NotFound
 from app.lifecycle import ACTIVE, RunStatus, transition
 from app.schemas.runs import Progress, RunCreate, RunOut
@@ -38,7 +46,25 @@ def get_run(session: Session, run_id: int) -> RunRow:
     return run
 
 
-def run_out(run: RunRow) -> RunOut:
+def outcomes(session: Session, ids: list[int]) -> dict[int, tuple[int, float | None]]:
+    """Per run: failed vehicle-days and the lowest actual SOC over its stored days, in one
+    query for a page of runs (the list shows them: a failure must not hide behind a status)."""
+    if not ids:
+        return {}
+    rows = session.execute(
+        select(DayRow.run_id, func.sum(DayRow.failures), func.min(DayRow.min_soc_actual))
+        .where(DayRow.run_id.in_(ids))
+        .group_by(DayRow.run_id)
+    )
+    return {rid: (int(n or 0), low) for rid, n, low in rows}
+
+
+def run_out(run: RunRow, outcome: tuple[int, float | None] | None = None) -> RunOut:
+    """The wire form; ``outcome`` as :func:`outcomes` gives it, read here when not given."""
+    if outcome is None:
+        session = object_session(run)
+        outcome = outcomes(session, [run.id]).get(run.id) if session else None
+    failed, lowest = outcome or (0, None)
     total = run.last_day - run.first_day + 1
     return RunOut(
         id=run.id,
@@ -57,6 +83,8 @@ def run_out(run: RunRow) -> RunOut:
             last_day_done=run.first_day + run.days_done - 1 if run.days_done else None,
             fraction=run.days_done / total if total else 1.0,
         ),
+        failed_vehicle_days=failed,
+        lowest_soc=lowest,
         cancel_requested=run.cancel_requested,
         error=run.error,
         config=run.config,

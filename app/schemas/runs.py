@@ -82,6 +82,13 @@ class RunOut(BaseModel):
     world_id: int
     continue_from: int | None
     progress: Progress
+    failed_vehicle_days: int = Field(
+        0,
+        description="Vehicle-days of the stored days that failed (out of charge, late, not back).",
+    )
+    lowest_soc: float | None = Field(
+        None, description="The lowest actual SOC [%] of any stored day (null: no day yet)."
+    )
     cancel_requested: bool
     error: str | None
     config: dict[str, Any]

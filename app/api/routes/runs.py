@@ -48,7 +48,9 @@ def list_runs(
 ) -> RunPage:
     limit = min(limit, settings.page_size_max)
     rows, total = ops.list_runs(db, status, limit, offset)
-    return RunPage(items=[ops.run_out(r) for r in rows], total=total, limit=limit, offset=offset)
+    out = ops.outcomes(db, [r.id for r in rows])
+    items = [ops.run_out(r, out.get(r.id, (0, None))) for r in rows]
+    return RunPage(items=items, total=total, limit=limit, offset=offset)
 
 
 @router.get("/{run_id}", response_model=RunOut, summary="A run: status, progress, timestamps")
