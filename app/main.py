@@ -16,6 +16,7 @@ from contextlib import ExitStack, asynccontextmanager
 
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
+from starlette.middleware.gzip import GZipMiddleware
 
 from app import dashboard
 from app.api import errors
@@ -91,6 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in (runs, world, days, traces, edges, events, plan, presets, findings, studies):
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
+    app.add_middleware(GZipMiddleware, minimum_size=1024)  # JSON (traces, days) ~5-10× smaller
 
     @app.get("/healthz", tags=["health"], summary="Liveness")
     def healthz() -> dict[str, str]:
