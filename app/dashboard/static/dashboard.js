@@ -9,6 +9,15 @@ const COLORS = ["#2563eb", "#dc2626", "#16a34a", "#9333ea", "#ea580c", "#0891b2"
   "#65a30d", "#475569", "#ca8a04"];
 const FAIL = "#b91c1c";
 const PLOT_CONFIG = { responsive: true, displaylogo: false };
+// plotly.js loads async (4.8 MB): the page paints first, each chart draws once it is there
+const plotlyReady = new Promise((resolve, reject) => {
+  if (window.Plotly) { resolve(window.Plotly); return; }
+  const tag = document.getElementById("plotly-js");
+  tag.addEventListener("load", () => resolve(window.Plotly));
+  tag.addEventListener("error", () => reject(new Error("plotly.js did not load")));
+});
+// one column (a phone, a narrow window): the sidebar sits above the views
+const NARROW = window.matchMedia("(max-width: 1000px)");
 
 const state = {
   runs: [],
@@ -84,11 +93,15 @@ function countAxis(title, values) {
     ...(top === 0 ? { range: [0, 1] } : {}) });
 }
 
+// Legends above the plot, in rows (a right-hand legend took half of a laptop-width chart and
+// all of a phone's); plotly grows the top margin to fit them.
+const LEGEND = { orientation: "h", x: 0, xanchor: "left", y: 1.02, yanchor: "bottom", font: { size: 11 } };
+
 function layout(extra = {}) {
   return {
-    margin: { l: 60, r: 16, t: 16, b: 48 },
+    margin: { l: 56, r: 12, t: 8, b: 44 },
     font: { family: "system-ui, 'DejaVu Sans', sans-serif", size: 12, color: "#1d2433" },
-    legend: { orientation: "v", x: 1.02, y: 1, xanchor: "left", font: { size: 11 } },
+    legend: LEGEND,
     hovermode: "closest",
     paper_bgcolor: "#fff",
     plot_bgcolor: "#fff",
@@ -96,11 +109,31 @@ function layout(extra = {}) {
   };
 }
 
-function draw(id, traces, lay, key) {
+async function draw(id, traces, lay, key) {
   const el = $(id);
-  return Plotly.react(el, traces, lay, PLOT_CONFIG).then(() => {
-    el.dataset.rendered = key;
-  });
+  await plotlyReady;
+  await Plotly.react(el, traces, lay, PLOT_CONFIG);
+  el.dataset.rendered = key;
+}
+
+// Day axes: upright labels, thinned to 1, 2, 5, 10 … days so that they never overlap at the
+// chart's width (20 days on a laptop-width chart printed overlapping rotated labels).
+const DAY_STEPS = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000];
+function dayStep(n, width) {
+  const room = Math.max(80, width - 80); // the plot area: the chart less the y axis
+  return DAY_STEPS.find((s) => Math.ceil(n / s) * 36 <= room) || Math.ceil((36 * n) / room);
+}
+function dayAxis(n, id, extra = {}) {
+  const el = $(id);
+  const width = el && el.clientWidth ? el.clientWidth : 600;
+  return axis("day", { tickmode: "linear", tick0: 1, dtick: dayStep(Math.max(1, n), width),
+    tickangle: 0, ...extra });
+}
+
+// a chart's subtitle, in HTML over the chart (an annotation there would collide with the legend)
+function note(id, text) {
+  const el = $(`${id}-note`);
+  if (el) el.textContent = text;
 }
 
 function placeholder(id, text, key) {
@@ -216,13 +249,20 @@ async function refreshRuns() {
   state.runs = page.items;
   $("runs-total").textContent = `(${page.total})`;
   const body = $("runs-table").querySelector("tbody");
-  body.replaceChildren(...page.items.map(runRow));
+  // rows are updated in place (rebuilding them every 1.5 s lost clicks on them); the body is
+  // reordered only when its rows change (a run launched or deleted)
+  const ids = new Set(page.items.map((r) => r.id));
+  for (const id of [...rowCache.keys()]) if (!ids.has(id)) rowCache.delete(id);
+  const rows = page.items.map(runRow);
   if (page.total > page.items.length) {
-    const more = document.createElement("tr");
-    more.innerHTML = `<td colspan="7" class="muted">the newest ${page.items.length} of
+    let more = body.querySelector("tr.more");
+    if (!more) { more = document.createElement("tr"); more.className = "more"; }
+    more.innerHTML = `<td colspan="9" class="muted">the newest ${page.items.length} of
       ${page.total} runs; open an older one by its id: <code>#run-ID</code> in the address</td>`;
-    body.appendChild(more);
+    rows.push(more);
   }
+  const now = [...body.children];
+  if (now.length !== rows.length || now.some((tr, k) => tr !== rows[k])) body.replaceChildren(...rows);
   const sel = $("f-continue");
   const keep = sel.value;
   sel.replaceChildren(new Option("— fresh history —", ""),
@@ -247,33 +287,74 @@ async function refreshRuns() {
   return page.items;
 }
 
+// A run that ended with a failed vehicle-day is not a plain green "succeeded": the status
+// says the engine finished, the failures say the plans did not hold.
+function shownStatus(r) {
+  if (r.status === "succeeded" && r.failed_vehicle_days > 0) {
+    return { text: "completed with failures", cls: "with-failures" };
+  }
+  return { text: r.status, cls: r.status };
+}
+
+// a user's open (click, Enter): on one column the run view is below the list, so go there
+function pickRun(id) {
+  openRun(id).catch(report);
+  if (NARROW.matches) $("view-run").scrollIntoView({ block: "start" });
+}
+
+const rowCache = new Map(); // run id → its <tr>, kept across polls
+
 function runRow(r) {
-  const tr = document.createElement("tr");
-  tr.className = "run-row" + (r.id === state.runId ? " selected" : "");
-  tr.dataset.runId = r.id;
+  let tr = rowCache.get(r.id);
+  if (!tr) {
+    tr = newRunRow(r.id);
+    rowCache.set(r.id, tr);
+  }
+  tr.classList.toggle("selected", r.id === state.runId);
   tr.dataset.status = r.status;
+  const st = shownStatus(r);
   const pct = Math.round(100 * r.progress.fraction);
-  tr.innerHTML = `
-    <td><input type="checkbox" class="cmp" title="compare" ${state.compare.has(r.id) ? "checked" : ""}></td>
-    <td>${r.id}</td>
-    <td title="seed ${r.seed}, ${r.replan}">${r.preset}<span class="muted"> s${r.seed}</span></td>
-    <td>${r.p_e}</td>
-    <td><span class="badge ${r.status}">${r.status}</span></td>
-    <td><div class="progress" title="${r.progress.days_done}/${r.progress.days_total} days">
-      <span style="width:${pct}%"></span><em>${r.progress.days_done}/${r.progress.days_total}</em></div></td>
-    <td>${ACTIVE.has(r.status) && !r.cancel_requested ? '<button class="cancel">cancel</button>' : ""}</td>`;
+  const p = r.progress;
+  // each cell rewritten only when what it shows changed (a focused or hovered one stays)
+  const cells = tr.children;
+  const set = (k, html) => { if (cells[k].dataset.html !== html) { cells[k].innerHTML = html; cells[k].dataset.html = html; } };
+  set(2, `<span title="seed ${r.seed}, ${r.replan}">${r.preset}<span class="muted"> s${r.seed}</span></span>`);
+  set(3, String(r.p_e));
+  set(4, `<span class="badge ${st.cls}">${st.text}</span>`);
+  set(5, `<div class="progress" title="${p.days_done}/${p.days_total} days">
+      <span style="width:${pct}%"></span><em>${p.days_done}/${p.days_total}</em></div>`);
+  set(6, `<span class="${r.failed_vehicle_days ? "bad" : "muted"}">${r.failed_vehicle_days ?? "—"}</span>`);
+  set(7, fmt(r.lowest_soc));
+  set(8, ACTIVE.has(r.status) && !r.cancel_requested ? '<button class="cancel">cancel</button>' : "");
+  const box = tr.querySelector("input.cmp");
+  if (box.checked !== state.compare.has(r.id)) box.checked = state.compare.has(r.id);
+  return tr;
+}
+
+function newRunRow(id) {
+  const tr = document.createElement("tr");
+  tr.className = "run-row";
+  tr.dataset.runId = id;
+  tr.tabIndex = 0; // keyboard: Tab reaches the rows, Enter opens, ↑/↓ move
+  tr.innerHTML = `<td><input type="checkbox" class="cmp" title="compare" aria-label="compare run ${id}"></td>
+    <td>${id}</td><td></td><td></td><td></td><td></td><td class="num"></td><td class="num"></td><td></td>`;
   tr.addEventListener("click", (ev) => {
-    if (ev.target.closest("input.cmp, button")) return;
-    openRun(r.id).catch(report);
+    if (ev.target.closest("input.cmp")) return;
+    if (ev.target.closest("button.cancel")) { cancelRun(id).catch(report); return; }
+    pickRun(id);
+  });
+  tr.addEventListener("keydown", (ev) => {
+    if (ev.target !== tr) return; // the checkbox and the button handle their own keys
+    if (ev.key === "Enter" || ev.key === " ") { ev.preventDefault(); pickRun(id); }
+    const to = ev.key === "ArrowDown" ? tr.nextElementSibling : ev.key === "ArrowUp" ? tr.previousElementSibling : null;
+    if (to && to.classList.contains("run-row")) { ev.preventDefault(); to.focus(); }
   });
   tr.querySelector("input.cmp").addEventListener("change", (ev) => {
-    if (ev.target.checked) state.compare.add(r.id);
-    else state.compare.delete(r.id);
+    if (ev.target.checked) state.compare.add(id);
+    else state.compare.delete(id);
     writeHash();
     if (!$("view-compare").hidden) renderCompare().catch(report);
   });
-  const cancel = tr.querySelector("button.cancel");
-  if (cancel) cancel.addEventListener("click", () => cancelRun(r.id).catch(report));
   return tr;
 }
 
@@ -445,6 +526,8 @@ async function openRun(id) {
     state.day = null;
     state.edge = null;
     state.edgePicked = false;
+    state.edgeDir = null;
+    stopPlay();
     state.vehicle = 0;
     state.vehiclePicked = false;
     state.traceCache.clear();
@@ -552,8 +635,12 @@ function renderRunHead(first) {
   $("run-info").hidden = false;
   $("run-title").textContent = `Run #${run.id}`;
   const badge = $("run-status");
-  badge.textContent = run.status;
-  badge.className = `badge ${run.status}`;
+  const st = shownStatus({ ...run,
+    failed_vehicle_days: state.days.reduce((a, d) => a + d.failures, 0) });
+  badge.textContent = st.text;
+  badge.className = `badge ${st.cls}`;
+  renderKpis();
+  renderDayProgress();
   const w = state.world.config;
   $("run-meta").textContent = `${run.preset} · seed ${run.seed} · P_E ${run.p_e} · re-plan ${run.replan}`
     + ` · ${count(w.n_customers, "customer")}, ${count(w.n_chargers, "charger")}, `
@@ -563,12 +650,28 @@ function renderRunHead(first) {
     + (run.cancel_requested ? " · cancel requested (at the end of the current day)" : "")
     + (run.error ? ` · error: ${run.error}` : "");
   // failures stay in view: the live line shows each event only until the next one
+  // each one a button: it opens that day and vehicle (map, SOC trace and their marks)
   const fails = state.days.flatMap((d) => d.vehicles.filter((v) => v.failed).map((v) =>
-    `day ${d.day} v${v.vehicle} ${v.stranded ? "out of charge" : v.late ? "late" : "failed"}`));
-  $("run-failures").hidden = !fails.length;
-  $("run-failures").textContent = fails.length
-    ? `${count(fails.length, "vehicle-day")} failed: ${fails.slice(0, 6).join(", ")}${fails.length > 6 ? ", …" : ""}`
-    : "";
+    ({ day: d.day, vehicle: v.vehicle, text: `day ${d.day} v${v.vehicle} ${failKind(v)}` })));
+  const box = $("run-failures");
+  box.hidden = !fails.length;
+  const sig = fails.map((f) => f.text).join("|");
+  if (box.dataset.sig !== sig) {
+    box.dataset.sig = sig;
+    const items = [];
+    fails.slice(0, 12).forEach((f, k) => {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.className = "fail-link";
+      b.dataset.day = f.day;
+      b.dataset.vehicle = f.vehicle;
+      b.textContent = f.text;
+      b.addEventListener("click", () => showDay(f.day, f.vehicle));
+      items.push(...(k ? [", ", b] : [b]));
+    });
+    box.replaceChildren(`${count(fails.length, "vehicle-day")} failed: `, ...items,
+      fails.length > 12 ? ", …" : "");
+  }
   // day slider over the stored days; follow the newest day while the run executes
   const slider = $("day-slider");
   const dayNums = state.days.map((d) => d.day);
@@ -627,6 +730,33 @@ function chooseEdge(edges, focus) {
   return edges.length ? key(edges[0]) : null;
 }
 
+// Play over the days: the slider steps through the stored days (from the first when at the
+// end), each step drawn before the next; any other choice of day stops it.
+let playTimer = null;
+function stopPlay() {
+  clearTimeout(playTimer);
+  playTimer = null;
+  const b = $("day-play");
+  b.textContent = "▶ play days";
+  b.setAttribute("aria-pressed", "false");
+}
+function startPlay() {
+  const days = state.days.map((d) => d.day);
+  if (days.length < 2) return;
+  const b = $("day-play");
+  b.textContent = "❚❚ pause";
+  b.setAttribute("aria-pressed", "true");
+  const step = async () => {
+    const k = days.indexOf(state.day);
+    const next = k < 0 || k >= days.length - 1 ? days[0] : days[k + 1];
+    await showDay(next, null);
+    if (!playTimer) return;
+    if (next === days[days.length - 1]) { stopPlay(); return; }
+    playTimer = setTimeout(step, 700);
+  };
+  playTimer = setTimeout(step, 0);
+}
+
 function updateLinks() {
   const a = $("trace-csv");
   a.hidden = state.day == null;
@@ -638,6 +768,69 @@ function updateLinks() {
 
 function failureDays(days) {
   return days.filter((d) => d.failures > 0);
+}
+
+const failKind = (v) => (v.stranded ? "out of charge" : v.late ? "late" : "not back");
+
+// open a day and a vehicle (a failure's button): slider, chooser, charts
+function showDay(day, vehicle) {
+  state.day = day;
+  if (vehicle != null) { state.vehicle = vehicle; state.vehiclePicked = true; }
+  $("day-slider").value = day;
+  $("day-label").textContent = day;
+  $("vehicle-select").value = String(state.vehicle);
+  updateLinks();
+  return Promise.all([renderDayCharts(), renderPerDay(), renderEdgeCharts()]).catch(report);
+}
+
+// what a researcher reads first: failures, lowest SOC, served of planned, over the stored days
+function renderKpis() {
+  const days = state.days;
+  const sum = (f) => days.reduce((a, d) => a + d[f], 0);
+  const socs = days.map((d) => d.min_soc_actual).filter((x) => x != null);
+  const failed = sum("failures");
+  const kpi = (key, value, label, cls = "") =>
+    `<div class="kpi ${cls}" data-kpi="${key}"><b>${value}</b><span>${label}</span></div>`;
+  $("run-kpis").innerHTML = [
+    kpi("failed", failed, `failed vehicle-days (${sum("stranded")} out of charge)`, failed ? "bad" : "ok"),
+    kpi("lowest-soc", socs.length ? fmt(Math.min(...socs)) : "—", "lowest actual SOC [%]"),
+    kpi("served", `${sum("customers_served")} / ${sum("customers_planned")}`, "customers served / planned"),
+    kpi("last-day", days.length ? `${days[days.length - 1].customers_served}` : "—",
+      days.length ? `served on day ${days[days.length - 1].day}` : "served on the last day"),
+    kpi("replans", sum("replans"), "re-plans"),
+    kpi("planning", days.length ? fmt(sum("planning_s") / days.length, 2) : "—", "mean planning [s]"),
+  ].join("");
+}
+
+// Progress within the day being simulated: a day's events arrive only when it is committed,
+// so this is the time since the page saw the previous day end against the mean wall time of
+// the stored days (an estimate, said to be one).
+let dayTick = null;
+function renderDayProgress() {
+  const run = state.run;
+  const box = $("run-dayprogress");
+  clearInterval(dayTick);
+  if (!run || run.status !== "running" || run.progress.days_done >= run.progress.days_total) {
+    box.hidden = true;
+    return;
+  }
+  const done = run.progress.days_done;
+  if (!state.dayClock || state.dayClock.run !== run.id || state.dayClock.done !== done) {
+    state.dayClock = { run: run.id, done, t0: Date.now() };
+  }
+  const walls = state.days.map((d) => d.wall_s).filter((x) => x > 0);
+  const mean = walls.length ? walls.reduce((a, x) => a + x, 0) / walls.length : null;
+  const day = run.progress.first_day + done;
+  const last = run.progress.last_day;
+  const tick = () => {
+    const t = (Date.now() - state.dayClock.t0) / 1000;
+    box.querySelector("span").style.width = mean ? `${Math.min(95, (100 * t) / mean)}%` : "0%";
+    box.querySelector("em").textContent = `day ${day} of ${last} in progress: ${duration(t)}`
+      + (mean ? ` of ≈ ${duration(mean)} (the mean of the stored days)` : " (the first day: no estimate yet)");
+  };
+  tick();
+  box.hidden = false;
+  dayTick = setInterval(() => { if (state.run === run) tick(); else clearInterval(dayTick); }, 1000);
 }
 
 function renderPerDay() {
@@ -681,7 +874,7 @@ function renderPerDay() {
       y: fails.map((d) => d.min_soc_actual ?? 0),
       marker: { symbol: "x", size: 13, color: FAIL } },
   ];
-  const xa = axis("day", { dtick: days.length > 25 ? undefined : 1 });
+  const xa = dayAxis(x[x.length - 1] - x[0] + 1, "chart-served");
   const shapes = dayBand(state.day);
   const resLine = { type: "line", xref: "paper", x0: 0, x1: 1, y0: reserve, y1: reserve,
     line: { color: FAIL, width: 1, dash: "dot" } };
@@ -709,24 +902,42 @@ async function trace(day, vehicle, query) {
   return state.traceCache.get(k);
 }
 
+async function dayData(day) {
+  const nv = state.world.config.n_vehicles;
+  const [plans, traces] = await Promise.all([dayPlans(day), Promise.all(Array.from({ length: nv },
+    (_, u) => trace(day, u, "fields=z,y,soc&max_points=1500").catch(() => null)))]);
+  return { plans, traces };
+}
+
 async function renderDayCharts() {
   const day = state.day;
   const v = state.vehicle;
   if (day == null) {
     const key = `run-${state.runId}-none`;
-    return Promise.all([placeholder("chart-map", "no finished day yet", key),
-      placeholder("chart-soc", "no finished day yet", key)]);
+    return Promise.all(["chart-map-first", "chart-map", "chart-soc", "chart-soc-all"]
+      .map((id) => placeholder(id, "no finished day yet", key)));
   }
   const runId = state.runId;
-  const plans = await dayPlans(day);
-  const nv = state.world.config.n_vehicles;
-  const traces = await Promise.all(Array.from({ length: nv },
-    (_, u) => trace(day, u, "fields=z,y,soc&max_points=1500").catch(() => null)));
+  const first = state.days[0].day; // Fig. 3: the first day beside the chosen one
+  const [cur, d1] = await Promise.all([dayData(day), dayData(first)]);
   if (runId !== state.runId || day !== state.day) return;
-  await Promise.all([renderMap(day, plans, traces), renderSoc(day, v, plans, traces[v])]);
+  await Promise.all([renderMap("chart-map", day, cur.plans, cur.traces, true),
+    renderMap("chart-map-first", first, d1.plans, d1.traces, true),
+    renderSoc(day, v, cur.plans, cur.traces[v]), renderSocAll(day, cur.traces)]);
 }
 
-function renderMap(day, plans, traces) {
+// where a failed vehicle stopped: the last executed point of its trace, with its SOC and time
+function failurePoints(day, traces) {
+  const summary = state.days.find((d) => d.day === day);
+  if (!summary) return [];
+  return summary.vehicles.filter((u) => u.failed && traces[u.vehicle]).map((u) => {
+    const ex = traces[u.vehicle].executed;
+    const k = ex.t.length - 1;
+    return { vehicle: u.vehicle, kind: failKind(u), x: ex.z[k], y: ex.y[k], t: ex.t[k], soc: ex.soc[k] };
+  });
+}
+
+function renderMap(id, day, plans, traces, legend) {
   const nodes = state.world.nodes;
   const pos = (n) => nodes[n];
   const summary = state.days.find((d) => d.day === day);
@@ -760,7 +971,7 @@ function renderMap(day, plans, traces) {
       customdata: ns.map((n) => n.id),
       hovertemplate: `${kind} %{customdata}<br>(%{x:.1f}, %{y:.1f}) m<extra></extra>` };
   };
-  out.push(kindTrace("depot", "depot", "square", "#111827", 15, false)); // labelled below
+  out.push(kindTrace("depot", "depot", "square", "#dc2626", 15, false)); // the paper's red; labelled below
   out.push(kindTrace("customer", "customer", "circle", "#93c5fd", 11));
   out.push(kindTrace("charger", "charger", "triangle-up", "#4ade80", 15));
   for (const [name, ids, symbol] of missed) {
@@ -769,16 +980,71 @@ function renderMap(day, plans, traces) {
     out.push({ type: "scatter", mode: "markers", name, x: ns.map((n) => n.x), y: ns.map((n) => n.y),
       marker: { symbol, size: 19, color: FAIL, line: { width: 2 } }, hoverinfo: "name" });
   }
+  // customers in a vehicle's day-start π1 that it did not reach (a failure's cost)
+  const missedIds = [];
+  for (const vp of plans.vehicles) {
+    const seen = new Set(vp.visits.map((s) => s.node));
+    const plan0 = vp.plans.find((p) => p.seq === 0);
+    if (plan0) missedIds.push(...plan0.served.filter((n) => !seen.has(n)).map((n) => [n, vp.vehicle]));
+  }
+  if (missedIds.length) {
+    out.push({ type: "scatter", mode: "markers", name: "missed (planned, not reached)",
+      x: missedIds.map(([n]) => pos(n).x), y: missedIds.map(([n]) => pos(n).y),
+      customdata: missedIds.map(([n, v]) => `customer ${n}: planned for vehicle ${v}, not reached`),
+      marker: { symbol: "square-open", size: 23, color: FAIL, line: { width: 2.5 } },
+      hovertemplate: "%{customdata}<extra></extra>" });
+  }
+  const fp = failurePoints(day, traces);
+  if (fp.length) {
+    out.push({ type: "scatter", mode: "markers+text", name: "failure: where the vehicle stopped",
+      x: fp.map((f) => f.x), y: fp.map((f) => f.y),
+      text: fp.map((f) => `v${f.vehicle} ${f.kind}`), textposition: "bottom center",
+      textfont: { color: FAIL, size: 12 },
+      customdata: fp.map((f) => `vehicle ${f.vehicle} ${f.kind} at t ${fmt(f.t)} s, SOC ${fmt(f.soc)} %`),
+      marker: { symbol: "x", size: 20, color: FAIL, line: { width: 2, color: "#7f1d1d" } },
+      hovertemplate: "%{customdata}<extra></extra>" });
+  }
   const g = state.world.config.grid_size;
-  return draw("chart-map", out, layout({
+  return draw(id, out, layout({
     xaxis: axis("x [m]", { range: [-0.05 * g, 1.05 * g], constrain: "domain" }),
     yaxis: axis("y [m]", { range: [-0.05 * g, 1.05 * g], scaleanchor: "x", scaleratio: 1 }),
-    legend: { orientation: "h", x: 0, y: 1.01, yanchor: "bottom", font: { size: 11 } },
-    margin: { l: 60, r: 16, t: 80, b: 48 },
+    showlegend: legend,
+    margin: { l: 50, r: 8, t: legend ? 8 : 24, b: 44 },
     annotations: [{ text: `day ${day}`, xref: "paper", yref: "paper", x: 1, y: 1, xanchor: "right",
       yanchor: "top", showarrow: false, font: { size: 13, color: "#6b7488" } },
     ...nodes.filter((n) => n.kind === "depot").map(depotLabel)],
   }), `run-${state.runId}-day-${day}`);
+}
+
+// every vehicle's executed SOC over the chosen day, failures marked where they stopped
+function renderSocAll(day, traces) {
+  const out = [];
+  traces.forEach((tr, v) => {
+    if (!tr) return;
+    out.push({ type: "scatter", mode: "lines", name: `vehicle ${v}`, x: tr.executed.t,
+      y: tr.executed.soc, line: { color: COLORS[v % COLORS.length], width: 2 },
+      hovertemplate: `vehicle ${v}<br>t %{x:.1f} s<br>SOC %{y:.1f} %<extra></extra>` });
+  });
+  const fp = failurePoints(day, traces);
+  if (fp.length) out.push(failureMarks(fp));
+  const tl = state.world.config.time_limit;
+  note("chart-soc-all", `day ${day} · dotted: time limit ${tl} s`);
+  return draw("chart-soc-all", out, layout({
+    xaxis: axis("time of day [s]"), yaxis: axis("SOC [%]", { range: [-5, 105] }),
+    shapes: [timeLimit(tl), ...fp.map(failLine)],
+  }), `run-${state.runId}-day-${day}`);
+}
+
+const timeLimit = (tl) => ({ type: "line", x0: tl, x1: tl, yref: "paper", y0: 0, y1: 1,
+  line: { color: FAIL, width: 1, dash: "dot" } });
+const failLine = (f) => ({ type: "line", x0: f.t, x1: f.t, yref: "paper", y0: 0, y1: 1,
+  line: { color: FAIL, width: 1.5 } });
+function failureMarks(fp) {
+  return { type: "scatter", mode: "markers+text", name: "failure", x: fp.map((f) => f.t),
+    y: fp.map((f) => f.soc), text: fp.map((f) => `v${f.vehicle} ${f.kind}`),
+    textposition: "top left", textfont: { color: FAIL, size: 12 },
+    marker: { symbol: "x", size: 16, color: FAIL, line: { width: 2, color: "#7f1d1d" } },
+    hovertemplate: "%{text}<br>t %{x:.1f} s, SOC %{y:.1f} %<extra></extra>" };
 }
 
 // The depot's id as an annotation, not as its trace's text: a trace's text is painted under
@@ -821,16 +1087,15 @@ function renderSoc(day, v, plans, tr) {
       marker: { symbol: "circle", size: 8, color: "#ea580c", line: { width: 1, color: "#7c2d12" } },
       hovertemplate: "%{text}<br>t %{x:.1f} s<br>SOC %{y:.1f} %<extra>arrival</extra>" });
   }
+  const fp = failurePoints(day, { [v]: tr }).filter((f) => f.vehicle === v);
+  if (fp.length) out.push(failureMarks(fp));
   const tl = state.world.config.time_limit;
+  note("chart-soc", `day ${day}, vehicle ${v} · dotted: time limit ${tl} s`
+    + (fp.length ? ` · ✕ ${fp[0].kind} at ${fmt(fp[0].t)} s` : ""));
   return draw("chart-soc", out, layout({
     xaxis: axis("time of day [s]"),
     yaxis: axis("SOC [%]", { range: [Math.min(-5, ...tr.executed.soc.filter((x) => x != null)) , 105] }),
-    shapes: [{ type: "line", x0: tl, x1: tl, yref: "paper", y0: 0, y1: 1,
-      line: { color: FAIL, width: 1, dash: "dot" } }],
-    margin: { l: 60, r: 16, t: 28, b: 48 },
-    annotations: [{ text: `day ${day}, vehicle ${v} · dotted: time limit ${tl} s`, xref: "paper",
-      yref: "paper", x: 0, y: 1.01, xanchor: "left", yanchor: "bottom", showarrow: false,
-      font: { color: "#6b7488", size: 11 } }],
+    shapes: [timeLimit(tl), ...fp.map(failLine)],
   }), key);
 }
 
@@ -879,26 +1144,51 @@ function renderBounds(edge, key) {
       obs(inh, "energy", "y2", "energy inherited observations", "circle-open", false,
         "inherited observations"));
   }
+  note("chart-bounds", `edge ${edge.i}–${edge.j} · band: [lower, upper] bound after each day`);
+  const span = x.length ? x[x.length - 1] - x[0] + 1 : 1;
   return draw("chart-bounds", traces, layout({
-    xaxis: axis("day", { anchor: "y2", dtick: x.length > 25 ? undefined : 1 }),
+    xaxis: dayAxis(span, "chart-bounds", { anchor: "y2" }),
     yaxis: axis("time T [s]", { domain: [0.55, 1] }),
     yaxis2: axis("energy E [SOC %]", { domain: [0, 0.45] }),
     shapes: dayBand(state.day),
-    margin: { l: 60, r: 16, t: 28, b: 48 },
-    annotations: [{ text: `edge ${edge.i}–${edge.j} · band: [lower, upper] bound after each day`,
-      xref: "paper", yref: "paper", x: 0, y: 1.01, xanchor: "left", yanchor: "bottom",
-      showarrow: false, font: { color: "#6b7488", size: 11 } }],
   }), key);
+}
+
+// Fig. 5 is one direction of the edge (the paper: (0, 20)): both directions together mix
+// two different climbs. Default: the direction driven most; the user's pick stays for the edge.
+function edgeDirections(edge) {
+  const own = edge.observations.filter((o) => !o.inherited);
+  const n = (a, b) => own.filter((o) => o.from_node === a && o.to_node === b).length;
+  const dirs = [[edge.i, edge.j, n(edge.i, edge.j)], [edge.j, edge.i, n(edge.j, edge.i)]]
+    .filter((d) => d[2] > 0).sort((a, b) => b[2] - a[2]);
+  const sel = $("edge-dir");
+  const keyOf = (d) => `${d[0]}-${d[1]}`;
+  if (!state.edgeDir || !dirs.some((d) => keyOf(d) === state.edgeDir)) {
+    state.edgeDir = dirs.length ? keyOf(dirs[0]) : null;
+  }
+  const sig = dirs.map((d) => `${keyOf(d)}:${d[2]}`).join(",");
+  if (sel.dataset.sig !== sig) {
+    sel.dataset.sig = sig;
+    sel.replaceChildren(...dirs.map((d) => new Option(`${d[0]}→${d[1]} (${d[2]}×)`, keyOf(d))));
+  }
+  if (state.edgeDir) sel.value = state.edgeDir;
+  return state.edgeDir ? state.edgeDir.split("-").map(Number) : null;
 }
 
 async function renderEdgeSoc(edge, key) {
   const runId = state.runId;
-  // the latest traversals (at most 15) of the edge by this run, in both directions
-  const obs = edge.observations.filter((o) => !o.inherited).slice(-15);
-  if (!obs.length) return placeholder("chart-edge-soc", "this run has not driven the edge yet", key);
+  const dir = edgeDirections(edge);
+  // the latest traversals (at most 15) of the edge by this run, in the chosen direction
+  const obs = dir ? edge.observations.filter((o) => !o.inherited && o.from_node === dir[0]
+    && o.to_node === dir[1]).slice(-15) : [];
+  if (!obs.length) {
+    note("chart-edge-soc", "");
+    return placeholder("chart-edge-soc", "this run has not driven the edge yet", key);
+  }
   const days = state.days.map((d) => d.day);
   const d0 = days[0];
-  const span = Math.max(1, days[days.length - 1] - d0);
+  const dN = days[days.length - 1];
+  const span = Math.max(1, dN - d0);
   const curves = await Promise.all(obs.map(async (o) => {
     // full resolution (every = 1): a traversal's rows are trace_start (departure, edge set)
     // to trace_end (the arrival row) inclusive
@@ -917,32 +1207,110 @@ async function renderEdgeSoc(edge, key) {
     return { o, x, y, plan: plan ? { x: plan.t.map((u) => u - t.depart_time), y: plan.soc } : null };
   }));
   if (runId !== state.runId) return;
+  // the paper's styles: planned (π0) solid, executed dashed; the day as colour, with its bar
   const out = [];
   for (const c of curves) {
     if (!c || !c.x.length) continue;
     const col = ramp((c.o.day - d0) / span);
     const name = `day ${c.o.day} · v${c.o.vehicle} ${c.o.from_node}→${c.o.to_node}`;
-    out.push({ type: "scatter", mode: "lines", name, x: c.x, y: c.y, legendgroup: name,
-      line: { color: col, width: 2.2 },
-      hovertemplate: `${name}<br>%{x:.1f} s, SOC %{y:.1f} %<extra>executed</extra>` });
     if (c.plan) {
       out.push({ type: "scatter", mode: "lines", name: `${name} π0`, x: c.plan.x, y: c.plan.y,
-        legendgroup: name, showlegend: false, line: { color: col, width: 1.2, dash: "dash" },
+        legendgroup: "planned", showlegend: false, line: { color: col, width: 2 },
         hovertemplate: `${name}<br>%{x:.1f} s, SOC %{y:.1f} %<extra>π0 planned</extra>` });
     }
+    out.push({ type: "scatter", mode: "lines", name, x: c.x, y: c.y, legendgroup: "executed",
+      showlegend: false, line: { color: col, width: 2, dash: "dash" },
+      hovertemplate: `${name}<br>%{x:.1f} s, SOC %{y:.1f} %<extra>executed</extra>` });
   }
-  return draw("chart-edge-soc", out, layout({
+  // legend entries for the two styles, and the colour bar of the days (no data of their own)
+  const legendOnly = (name, dash) => ({ type: "scatter", mode: "lines", name, x: [null], y: [null],
+    line: { color: "#374151", width: 2, dash }, hoverinfo: "skip" });
+  out.push(legendOnly("π0 planned (solid)", "solid"), legendOnly("executed (dashed)", "dash"));
+  out.push({ type: "scatter", mode: "markers", name: "day (colour)", x: [null], y: [null],
+    showlegend: false, hoverinfo: "skip",
+    marker: { color: [d0], cmin: d0, cmax: d0 + span, showscale: true,
+      colorscale: RAMP.map((c, k) => [k / (RAMP.length - 1), `rgb(${c.join(",")})`]),
+      colorbar: { title: { text: "day", side: "right" }, thickness: 10, len: 0.9,
+        tickmode: "linear", tick0: d0, dtick: dayStep(span + 1, 260) } } });
+  note("chart-edge-soc", `edge ${edge.i}–${edge.j}, ${dir[0]}→${dir[1]} · `
+    + `the latest ${count(obs.length, "traversal")} of days ${obs[0].day}–${obs[obs.length - 1].day}`);
+  await draw("chart-edge-soc", out, layout({
     xaxis: axis("time since departure [s]"),
     yaxis: axis("SOC [%]"),
-    legend: { orientation: "v", x: 1.02, y: 1, font: { size: 10 } },
-    margin: { l: 60, r: 10, t: 30, b: 48 },
-    annotations: [{ text: `edge ${edge.i}–${edge.j} · solid executed, dashed π0 · colour: day`,
-      xref: "paper", yref: "paper", x: 0, y: 1.02, yanchor: "bottom", xanchor: "left",
-      showarrow: false, font: { color: "#6b7488", size: 11 } }],
+    margin: { l: 56, r: 8, t: 8, b: 44 },
   }), key);
+  $("chart-edge-soc").dataset.dir = `${dir[0]}-${dir[1]}`;
 }
 
 // ---------- compare ----------
+
+// The edge of the compare view, as the run view and the CLI choose it: the user's pick stays;
+// else the first run's focus edge once a run on its world drove it; else the edge those runs
+// observed most. The focus edge stays in the chooser, marked, while nobody drove it.
+function compareEdge(perRun, focus) {
+  const total = new Map();
+  for (const list of perRun) for (const e of list || []) {
+    total.set(`${e.i}-${e.j}`, (total.get(`${e.i}-${e.j}`) || 0) + e.observations);
+  }
+  const fkey = focus ? `${Math.min(...focus)}-${Math.max(...focus)}` : null;
+  const driven = [...total.entries()].filter(([, n]) => n > 0).sort((a, b) => b[1] - a[1]);
+  let edge;
+  if (state.cmpEdgePicked && state.cmpEdge) edge = state.cmpEdge;
+  else if (fkey && total.get(fkey) > 0) edge = fkey;
+  else edge = driven.length ? driven[0][0] : fkey;
+  state.cmpEdge = edge;
+  const options = [...driven];
+  if (fkey && !total.get(fkey)) options.unshift([fkey, 0]);
+  if (edge && !options.some(([k]) => k === edge)) options.unshift([edge, 0]);
+  const sel = $("cmp-edge");
+  const sig = options.map(([k, n]) => `${k}:${n}`).join(",");
+  if (sel.dataset.sig !== sig) {
+    sel.dataset.sig = sig;
+    sel.replaceChildren(...options.map(([k, n]) => new Option(`${k.replace("-", "–")}${k === fkey ? " focus" : ""}`
+      + (n ? ` (${n} obs.)` : " (not driven)"), k)));
+  }
+  if (edge) sel.value = edge;
+  return { edge, fkey, observed: edge ? total.get(edge) || 0 : 0 };
+}
+
+// Config differences of the compared runs, dotted keys with a value per run (as run
+// comparison tools list them): only what differs, so the cause of a difference is in view.
+function flatConfig(run) {
+  const out = { preset: run.preset, continue_from: run.continue_from };
+  const walk = (o, pre) => {
+    for (const [k, v] of Object.entries(o || {})) {
+      if (v && typeof v === "object" && !Array.isArray(v)) walk(v, `${pre}${k}.`);
+      else out[`${pre}${k}`] = Array.isArray(v) ? JSON.stringify(v) : v;
+    }
+  };
+  walk(run.config, "");
+  return out;
+}
+
+function renderConfigDiff(runs) {
+  const box = $("compare-config-box");
+  box.hidden = runs.length < 2;
+  if (runs.length < 2) return;
+  const flats = runs.map(({ run }) => flatConfig(run));
+  const keys = [...new Set(flats.flatMap((f) => Object.keys(f)))].sort();
+  const differ = keys.filter((k) => new Set(flats.map((f) => JSON.stringify(f[k] ?? null))).size > 1);
+  $("compare-config-hint").textContent = differ.length
+    ? `(${count(differ.length, "setting")} of ${keys.length} differ)` : `(none of ${keys.length} settings differ)`;
+  $("compare-config").querySelector("thead").innerHTML = `<tr><th>setting</th>${runs.map(({ run }, k) =>
+    `<th><span class="swatch" style="background:${COLORS[k % COLORS.length]}"></span>#${run.id}</th>`).join("")}</tr>`;
+  $("compare-config").querySelector("tbody").replaceChildren(...differ.map((k) => {
+    const tr = document.createElement("tr");
+    tr.dataset.key = k;
+    const th = document.createElement("td");
+    th.textContent = k;
+    tr.append(th, ...flats.map((f) => {
+      const td = document.createElement("td");
+      td.textContent = f[k] === undefined ? "—" : String(f[k]);
+      return td;
+    }));
+    return tr;
+  }));
+}
 
 async function renderCompare() {
   const found = await comparedRuns();
@@ -952,17 +1320,22 @@ async function renderCompare() {
     ? "Tick two or more runs in the list."
     : `Runs ${ids.map((i) => "#" + i).join(", ")} overlaid by day.`;
   $("compare-charts").hidden = ids.length === 0; // no empty axes before a run is ticked
+  $("compare-controls").hidden = ids.length === 0;
   const runs = await Promise.all(ids.map(async (id) => ({
     run: found.get(id),
     days: await api(`/runs/${id}/days`),
   })));
-  // the focus edge of the first run, learned by the runs on its world (on another world the
-  // same node ids are another edge)
+  // the edge is one of the first run's world, learned by the runs on that world (on another
+  // world the same node ids are another edge)
   const focus = runs.length ? runs[0].run.config.focus_edge : null;
   const world0 = runs.length ? runs[0].run.world_id : null;
-  const edges = focus ? await Promise.all(runs.map(({ run }) => (run.world_id !== world0 ? null
-    : api(`/runs/${run.id}/edges/${focus[0]}/${focus[1]}`).catch(() => null)))) : [];
-  const otherWorlds = runs.filter(({ run }) => run.world_id !== world0).length;
+  const sameWorld = runs.filter(({ run }) => run.world_id === world0);
+  const lists = await Promise.all(sameWorld.map(({ run }) => api(`/runs/${run.id}/edges`).catch(() => [])));
+  const chosen = runs.length ? compareEdge(lists, focus) : { edge: null, fkey: null, observed: 0 };
+  const [ei, ej] = chosen.edge ? chosen.edge.split("-").map(Number) : [null, null];
+  const edges = chosen.observed ? await Promise.all(runs.map(({ run }) => (run.world_id !== world0 ? null
+    : api(`/runs/${run.id}/edges/${ei}/${ej}`).catch(() => null)))) : [];
+  const otherWorlds = runs.length - sameWorld.length;
   const served = [];
   const minsoc = [];
   const minPlanned = [];
@@ -1011,9 +1384,32 @@ async function renderCompare() {
     return tr;
   });
   $("compare-table").querySelector("tbody").replaceChildren(...rows);
-  await renderFindings(runs.map(({ run }) => run));
-  const nDays = Math.max(0, ...runs.map(({ days }) => days.length));
-  const xa = axis("day", { dtick: nDays > 25 ? undefined : 1 });
+  renderConfigDiff(runs);
+  await renderFindings(runs);
+  const allDays = runs.flatMap(({ days }) => days.map((d) => d.day));
+  const nDays = allDays.length ? Math.max(...allDays) - Math.min(...allDays) + 1 : 1;
+  const xa = dayAxis(nDays, "cmp-served");
+  const edgeName = chosen.edge ? chosen.edge.replace("-", "–") : null;
+  const fname = chosen.fkey ? chosen.fkey.replace("-", "–") : null;
+  note("cmp-bounds", !chosen.edge ? "" : (chosen.edge === chosen.fkey
+    ? `edge ${edgeName} (focus edge of #${runs[0].run.id})`
+    : `edge ${edgeName}` + (fname && !state.cmpEdgePicked
+      ? ` (the most observed: the focus edge ${fname} of #${runs[0].run.id} is not driven by these runs)` : ""))
+    + (otherWorlds ? `; ${count(otherWorlds, "run")} on other worlds left out` : ""));
+  // nothing to draw yet: a message, not empty axes
+  if (!allDays.length) {
+    const msg = "no finished day yet: the charts start with the first";
+    await Promise.all(["cmp-served", "cmp-minsoc", "cmp-failures", "cmp-minsoc-planned", "cmp-bounds"]
+      .map((id) => placeholder(id, msg, key)));
+    return;
+  }
+  const boundsChart = bounds.length ? draw("cmp-bounds", bounds, layout({
+    grid: { rows: 1, columns: 2, pattern: "independent" },
+    xaxis: { ...xa, domain: [0, 0.44] }, xaxis2: { ...xa, domain: [0.56, 1] },
+    yaxis: axis("upper time bound T̄ [s]"), yaxis2: axis("upper energy bound Ē [SOC %]"),
+  }), key) : placeholder("cmp-bounds", edgeName
+    ? `edge ${edgeName} is not driven by these runs yet: pick another edge above`
+    : "no edge driven by these runs yet", key);
   await Promise.all([
     draw("cmp-served", served, layout({ xaxis: xa,
       yaxis: countAxis("customers served [count]", served.flatMap((t) => t.y)) }), key),
@@ -1023,23 +1419,16 @@ async function renderCompare() {
       yaxis: axis("failures [count]", { rangemode: "tozero", dtick: 1 }) }), key),
     draw("cmp-minsoc-planned", minPlanned, layout({ xaxis: xa,
       yaxis: socAxis("planned minimum SOC [%]", minPlanned.flatMap((t) => t.y)) }), key),
-    draw("cmp-bounds", bounds, layout({
-      grid: { rows: 1, columns: 2, pattern: "independent" },
-      xaxis: { ...xa, domain: [0, 0.44] }, xaxis2: { ...xa, domain: [0.56, 1] },
-      yaxis: axis("upper time bound T̄ [s]"), yaxis2: axis("upper energy bound Ē [SOC %]"),
-      margin: { l: 60, r: 16, t: 28, b: 48 },
-      annotations: focus ? [{ text: `edge ${Math.min(...focus)}–${Math.max(...focus)} (focus edge of #${runs[0].run.id})`
-          + (otherWorlds ? `; ${count(otherWorlds, "run")} on other worlds left out` : ""),
-        xref: "paper", yref: "paper", x: 0, y: 1.01, xanchor: "left", yanchor: "bottom",
-        showarrow: false, font: { color: "#6b7488", size: 11 } }] : [],
-    }), key),
+    boundsChart,
   ]);
 }
 
 // The paper's findings (GET /findings) when the ticked runs hold a P_E 0.95 and a P_E 0.5 run
 // planned once a day on one world (and maybe a P_E 0.5 on_divergence run there too).
-async function renderFindings(runs) {
+async function renderFindings(withDays) {
   const box = $("compare-findings");
+  const runs = withDays.map(({ run }) => run);
+  const stored = new Map(withDays.map(({ run, days }) => [run.id, days.length]));
   const fromDay1 = runs.filter((r) => r.continue_from == null);
   const pick = (p, mode, world) => fromDay1.find((r) => r.p_e === p && r.replan === mode
     && (world == null || r.world_id === world));
@@ -1052,6 +1441,14 @@ async function renderFindings(runs) {
   const div = pick(0.5, "on_divergence", high.world_id);
   const q = new URLSearchParams({ pe095: high.id, pe05: low.id });
   if (div) q.set("on_divergence", div.id);
+  // the API answers only once every run of the set has a stored day: until then, not asked
+  const waiting = [high, low, div].filter((r) => r && !stored.get(r.id));
+  if (waiting.length) {
+    $("findings-hint").textContent = `(waiting for the first day of ${waiting.map((r) => `#${r.id}`).join(", ")})`;
+    $("findings-list").replaceChildren();
+    box.hidden = false;
+    return;
+  }
   let f;
   try {
     f = await api(`/findings?${q}`);
@@ -1066,6 +1463,12 @@ async function renderFindings(runs) {
   const runsRead = Object.entries(f.runs).map(([role, id]) => `${role} #${id}`).join(", ");
   const nDays = `${f.days} day${f.days === 1 ? "" : "s"}`;
   $("findings-hint").textContent = `(world ${f.world_id}, ${nDays}; ${runsRead})`;
+  // the checks read the days all the runs have: said next to each result when a run has more
+  const read = Object.values(f.runs).map((id) => [id, stored.get(id) ?? f.days]);
+  const longer = read.filter(([, n]) => n > f.days);
+  const scope = longer.length
+    ? `over days 1–${f.days}, the days the runs share (${longer.map(([id, n]) => `#${id} has ${n}`).join(", ")})`
+    : `over days 1–${f.days}`;
   const MARK = { true: ["✓", "pass"], false: ["✗", "fail"], null: ["–", "muted"] };
   $("findings-list").replaceChildren(...Object.entries(f.checks).map(([name, what]) => {
     const li = document.createElement("li");
@@ -1074,6 +1477,10 @@ async function renderFindings(runs) {
     li.dataset.passed = String(f.passed[name]);
     li.innerHTML = `<span class="mark ${cls}">${mark}</span><b>${name}</b> ${what}: `;
     li.append(document.createTextNode(f.measured[name]));
+    const sc = document.createElement("span");
+    sc.className = "scope muted";
+    sc.textContent = ` · ${scope}`;
+    li.append(sc);
     return li;
   }));
   box.hidden = false;
@@ -1822,6 +2229,7 @@ async function main() {
     }
   });
   $("day-slider").addEventListener("input", (ev) => {
+    stopPlay();
     state.day = Number(ev.target.value);
     $("day-label").textContent = state.day;
     updateLinks();
@@ -1835,7 +2243,18 @@ async function main() {
   $("edge-select").addEventListener("change", (ev) => {
     state.edge = ev.target.value;
     state.edgePicked = true;
+    state.edgeDir = null;
     renderEdgeCharts().catch(report);
+  });
+  $("edge-dir").addEventListener("change", (ev) => {
+    state.edgeDir = ev.target.value;
+    renderEdgeCharts().catch(report);
+  });
+  $("day-play").addEventListener("click", () => (playTimer ? stopPlay() : startPlay()));
+  $("cmp-edge").addEventListener("change", (ev) => {
+    state.cmpEdge = ev.target.value;
+    state.cmpEdgePicked = true;
+    renderCompare().catch(report);
   });
   await loadPresets();
   const linked = parseHash();
@@ -1873,7 +2292,7 @@ window.addEventListener("hashchange", () => {
   else writeHash();
 });
 
-window.hierctl = { state, openRun, refreshRuns, renderCompare, showView, openStudy, refreshStudies,
+window.hierctl = { state, openRun, refreshRuns, renderCompare, showView, openStudy, refreshStudies, dayStep,
   refreshStudy, renderStudy };
 main().catch((e) => {
   console.error(e);
