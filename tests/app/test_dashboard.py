@@ -188,6 +188,27 @@ def launched(browser, server: Server, tmp_path_factory) -> dict:
     pg.close()
 
 
+@pytest.fixture(scope="module")
+def failing(server: Server) -> dict:
+    """A run of FAILING (a vehicle out of charge within 4 days), shared by the tests of failures."""
+    with api(server) as c:
+        rid = c.post("/runs", json=FAILING).json()["id"]
+        wait_for(c, rid, finished, timeout=300)
+        days = c.get(f"/runs/{rid}/days").json()
+    assert any(d["failures"] for d in days), f"{FAILING} no longer fails: choose a config that does"
+    return {"id": rid, "days": days}
+
+
+@pytest.fixture(scope="module")
+def small_pair(server: Server) -> list[int]:
+    """P_E 0.95 and 0.5 on SMALL's world (2 days): its focus edge (0, 3) is never driven."""
+    with api(server) as c:
+        ids = [c.post("/runs", json={**SMALL, "p_e": p}).json()["id"] for p in (0.95, 0.5)]
+        for rid in ids:
+            wait_for(c, rid, finished, timeout=120)
+    return ids
+
+
 def test_launch_from_the_form_and_watch_it_finish(launched, server) -> None:
     with api(server) as c:
         run = c.get(f"/runs/{launched['id']}").json()
@@ -368,16 +389,39 @@ def test_edge_bounds_and_time_vs_soc_along_the_edge(launched, server) -> None:
     assert b["observations"]["x"] == [o["day"] for o in obs]
     assert drawn(pg, "chart-bounds", ".scatterlayer .point") >= 2 * len(obs)
 
-    # Fig. 5: one executed curve per traversal; it lasts the observed time and uses the
-    # observed energy (ô1 is what SA1 learned from, so the page and the learning agree)
+    # Fig. 5: one direction of the edge (the one driven most), one executed curve per
+    # traversal; it lasts the observed time and uses the observed energy (ô1 is what SA1
+    # learned from, so the page and the learning agree)
     f5 = chart(pg, "chart-edge-soc", key)
-    curves = {k: v for k, v in f5.items() if not k.endswith("π0")}
-    assert len(curves) == len(obs[-15:])
-    for o in obs[-15:]:
-        c = curves[f"day {o['day']} · v{o['vehicle']} {o['from_node']}→{o['to_node']}"]
+    a, b = map(int, pg.get_attribute("#chart-edge-soc", "data-dir").split("-"))
+    n_dir = {
+        (u, w): sum((o["from_node"], o["to_node"]) == (u, w) for o in obs)
+        for u, w in ((i, j), (j, i))
+    }
+    assert n_dir[(a, b)] == max(n_dir.values())
+    assert pg.input_value("#edge-dir") == f"{a}-{b}"
+    mine = [o for o in obs if (o["from_node"], o["to_node"]) == (a, b)][-15:]
+    curves = {
+        k: v for k, v in f5.items() if k.startswith("day ") and " · v" in k and not k.endswith("π0")
+    }
+    assert len(curves) == len(mine)
+    for o in mine:
+        c = curves[f"day {o['day']} · v{o['vehicle']} {a}→{b}"]
         assert abs(c["x"][0]) < 1e-6 and abs(c["x"][-1] - o["time"]) < 1e-6
         assert abs((c["y"][0] - c["y"][-1]) - o["energy"]) < 1e-6
     assert drawn(pg, "chart-edge-soc", ".scatterlayer .js-line") >= len(curves)
+    # the paper's styles (planned solid, executed dashed) and a colour bar over the days
+    styles = pg.evaluate(
+        """() => document.getElementById('chart-edge-soc').data.map(t => [t.name,
+            (t.line || {}).dash || 'solid', !!(t.marker && t.marker.showscale),
+            t.marker && t.marker.cmin, t.marker && t.marker.cmax])"""
+    )
+    for name, dash, *_ in styles:
+        if name.startswith("day ") and " · v" in name:
+            assert dash == ("solid" if name.endswith("π0") else "dash"), (name, dash)
+    bar = [s for s in styles if s[2]]
+    assert len(bar) == 1 and (bar[0][3], bar[0][4]) == (1, n_days)
+    assert pg.locator("#chart-edge-soc .colorbar").count() == 1
 
 
 def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
@@ -426,6 +470,7 @@ def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
         )
         assert page.input_value("#edge-select") == "0-5"
         f5 = chart(page, "chart-edge-soc", f"run-{rid}-edge-0-5-days-4")
+        f5 = [n for n in f5 if n.startswith("day ") and " · v" in n]
         assert f5 and all(" 0→5" in n or " 5→0" in n for n in f5)
         picked.wait_for_selector(
             f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-4']",
@@ -473,10 +518,9 @@ def test_a_bad_form_value_shows_the_apis_message(page, server, tmp_path) -> None
         assert c.get("/runs").json()["total"] == n  # nothing was launched
 
 
-def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -> None:
+def test_compare_overlays_the_per_day_charts(page, server, launched, failing, tmp_path) -> None:
+    other = failing["id"]
     with api(server) as c:
-        other = c.post("/runs", json=FAILING).json()["id"]
-        wait_for(c, other, finished, timeout=120)
         ids = sorted([launched["id"], other])
         days = {i: c.get(f"/runs/{i}/days").json() for i in ids}
     fail_days = [d["day"] for d in days[other] if d["failures"]]
@@ -513,7 +557,8 @@ def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -
             assert close(bounds[name]["y"], [b["time_hi"] for b in e])
             assert close(bounds[f"{name} energy"]["y"], [b["energy_hi"] for b in e])
     assert bounds  # the first run drove its own focus edge
-    note = page.evaluate("() => document.getElementById('cmp-bounds').layout.annotations[0].text")
+    note = page.inner_text("#cmp-bounds-note")
+    assert note.startswith(f"edge {i}–{j} (focus edge of #{ids[0]})")
     assert note.endswith("1 run on other worlds left out")
     assert drawn(page, "cmp-served", ".scatterlayer .point") >= 4
     rows = page.locator("#compare-table tbody tr")
@@ -533,6 +578,17 @@ def test_compare_overlays_the_per_day_charts(page, server, launched, tmp_path) -
 
 
 def test_compare_shows_the_papers_findings_for_a_pair_on_one_world(page, server, tmp_path) -> None:
+    # /findings is asked only once every run has a day (it answered 422 before, 31 times)
+    asked: list[int] = []
+    page.on("response", lambda r: "/api/v1/findings" in r.url and asked.append(r.status))
+    # every state of the served chart as it happens: points or a message, never empty axes
+    page.evaluate(
+        """() => { window.__cmp = []; const el = document.getElementById('cmp-served');
+        new MutationObserver(() => window.__cmp.push([el.dataset.rendered,
+            (el.data || []).reduce((a, t) => a + (t.x || []).length, 0),
+            ((el.layout || {}).annotations || []).map(a => a.text).join(' ')])).observe(el,
+            {attributes: true, attributeFilter: ['data-rendered']}); }"""
+    )
     # the form's "paper's comparison": three runs on its world, Compare follows them live
     fill_form(page, seed="3", days="2", config='{"world": {"grid_size": 100, "time_limit": 300}}')
     page.click("#f-pair")
@@ -561,6 +617,21 @@ def test_compare_shows_the_papers_findings_for_a_pair_on_one_world(page, server,
         assert passed == {True: "true", False: "false", None: "null"}[want["passed"][check]]
         assert want["measured"][check] in text
     assert f"on_divergence #{ids['on_divergence']}" in page.inner_text("#findings-hint")
+    # next to each result: the days it was read over
+    scopes = page.eval_on_selector_all(
+        "#findings-list li .scope", "els => els.map(e => e.textContent)"
+    )
+    assert len(scopes) == len(want["checks"]) and all("over days 1–2" in x for x in scopes)
+    # ondiv with no failure in either run is undecided (–), as fail is
+    with api(server) as c:
+        failed = {r: sum(d["failures"] for d in c.get(f"/runs/{ids[r]}/days").json())
+                  for r in ("pe05", "on_divergence")}  # fmt: skip
+    if not any(failed.values()):
+        assert want["passed"]["ondiv"] is None
+        assert page.inner_text("#findings-list li[data-check='ondiv'] .mark") == "–"
+    assert asked and all(s == 200 for s in asked), asked
+    states = page.evaluate("window.__cmp")
+    assert states and all(n > 0 or "no finished day yet" in text for _, n, text in states), states
     page.screenshot(path=str(tmp_path / "compare-findings.png"), full_page=True)
     # without the P_E 0.5 run planned once a day there is no pair: the findings go away
     page.uncheck(f"tr[data-run-id='{ids['pe05']}'] input.cmp")
@@ -617,6 +688,29 @@ def test_an_active_run_offers_cancel_not_extend_and_shows_a_pending_cancel(page,
     page.evaluate("() => window.hierctl.refreshRuns()")
     page.evaluate(f"() => window.hierctl.openRun({rid})")
     page.wait_for_selector("#run-status:has-text('running')", timeout=TIMEOUT_MS)
+    # progress within the day being simulated, while the list is polled every 1.5 s
+    page.wait_for_selector("#run-dayprogress:not([hidden])", timeout=TIMEOUT_MS)
+    assert "of 200 in progress" in page.inner_text("#run-dayprogress em")
+    # the rows are updated in place, not rebuilt: a row, its box and clicks on it survive polls
+    row = f"tr[data-run-id='{rid}']"
+    page.evaluate(
+        f'() => {{ const tr = document.querySelector("{row}"); tr.__kept = 1;'
+        " tr.querySelector('input.cmp').__kept = 1; }"
+    )
+    done0 = page.inner_text(f"{row} .progress em")
+    page.wait_for_function(
+        f'd => document.querySelector("{row} .progress em").textContent !== d',
+        arg=done0,
+        timeout=TIMEOUT_MS,
+    )  # a poll redrew the row's progress
+    for _ in range(11):
+        page.click(f"{row} input.cmp")
+        page.wait_for_timeout(250)  # 11 clicks over ≈ 3 s: two polls at least
+    assert page.evaluate(f'() => document.querySelector("{row}").__kept') == 1
+    assert page.evaluate(f'() => document.querySelector("{row} input.cmp").__kept') == 1
+    assert page.is_checked(f"{row} input.cmp")
+    assert page.evaluate(f"window.hierctl.state.compare.has({rid})")
+    page.uncheck(f"{row} input.cmp")
     assert page.is_visible("#run-cancel")
     assert not page.is_visible("#extend-box")  # was shown: CSS display:flex beat [hidden]
     assert not page.is_visible("#run-delete")
@@ -626,11 +720,8 @@ def test_an_active_run_offers_cancel_not_extend_and_shows_a_pending_cancel(page,
     assert page.is_visible("#extend-box")  # stopped: it can be extended now
 
 
-def test_a_failed_vehicle_day_stays_in_view(page, server) -> None:
-    with api(server) as c:
-        rid = c.post("/runs", json=FAILING).json()["id"]
-        wait_for(c, rid, finished, timeout=300)
-        days = c.get(f"/runs/{rid}/days").json()
+def test_a_failed_vehicle_day_stays_in_view(page, server, failing) -> None:
+    rid, days = failing["id"], failing["days"]
     fails = [(d["day"], v["vehicle"]) for d in days for v in d["vehicles"] if v["stranded"]]
     assert fails, f"{FAILING} no longer fails: choose a config that does"
     page.evaluate("() => window.hierctl.refreshRuns()")
@@ -755,9 +846,352 @@ def test_count_axes_tick_whole_numbers(launched, server) -> None:
 def test_page_and_assets_are_served(server) -> None:
     r = httpx.get(server.url + "/")
     assert r.status_code == 200 and "text/html" in r.headers["content-type"]
-    src = r.text.split('<script src="')[1].split('"')[0]
+    tag = next(t for t in r.text.split("<script")[1:] if 'id="plotly-js"' in t).split(">")[0]
+    src = tag.split('src="')[1].split('"')[0]
     js = httpx.get(server.url + src)  # httpx asks for gzip and decodes it
     assert js.status_code == 200 and js.headers["content-encoding"] == "gzip"
     assert "plotly.js" in js.text[:200] and "immutable" in js.headers["cache-control"]
     assert httpx.get(server.url + "/dashboard/static/dashboard.js").status_code == 200
+    # JSON too is served gzip-compressed to a client that asks (GZipMiddleware)
+    presets = httpx.get(server.url + "/api/v1/presets")
+    assert presets.headers["content-encoding"] == "gzip" and presets.json()
+    assert " async " in tag  # plotly does not block the first paint
     assert "/" not in httpx.get(server.url + "/openapi.json").json()["paths"]
+
+
+# ---- issue 22: failures first, comparisons that always show something, day 1 against day N
+
+
+def shots(tmp_path: Path) -> Path:
+    """Where screenshots go: $HIERCTL_SCREENSHOTS if set (to look at them), else the test's
+    temporary directory; never the repository."""
+    out = Path(os.environ.get("HIERCTL_SCREENSHOTS") or tmp_path)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def at_size(browser, server: Server, path: str, width: int, height: int):
+    pg = open_page(browser, server, path)
+    pg.set_viewport_size({"width": width, "height": height})
+    return pg
+
+
+def test_failures_come_first_in_the_list_the_header_the_map_and_the_soc(
+    page, server, launched, failing, browser, tmp_path
+) -> None:
+    rid, days = failing["id"], failing["days"]
+    failed = sum(d["failures"] for d in days)
+    lowest = min(d["min_soc_actual"] for d in days if d["min_soc_actual"] is not None)
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    row = f"tr[data-run-id='{rid}']"
+    # the list: not a plain green "succeeded", with its failed vehicle-days and lowest SOC
+    page.wait_for_selector(f"{row} .badge.with-failures", timeout=TIMEOUT_MS)
+    assert page.inner_text(f"{row} .badge") == "completed with failures"
+    assert page.get_attribute(row, "data-status") == "succeeded"  # the API's status, kept
+    assert page.inner_text(f"{row} td:nth-child(7)") == str(failed)
+    assert page.inner_text(f"{row} td:nth-child(8)") == f"{lowest:.1f}"
+    with api(server) as c:
+        clean = c.get(f"/runs/{launched['id']}").json()
+        listed = {r["id"]: r for r in c.get("/runs").json()["items"]}
+    assert (listed[rid]["failed_vehicle_days"], listed[rid]["lowest_soc"]) == (failed, lowest)
+    want = "completed with failures" if clean["failed_vehicle_days"] else "succeeded"
+    assert page.inner_text(f"tr[data-run-id='{launched['id']}'] .badge") == want
+    # the header: the same state and a KPI strip led by the failures
+    page.click(f"{row} td:nth-child(2)")
+    page.wait_for_selector(f"#run-title:has-text('Run #{rid}')")
+    page.wait_for_selector("#run-status.with-failures")
+    assert page.inner_text("#run-status") == "completed with failures"
+    assert page.inner_text("[data-kpi='failed'] b") == str(failed)
+    assert "bad" in page.get_attribute("[data-kpi='failed']", "class")
+    assert page.inner_text("[data-kpi='lowest-soc'] b") == f"{lowest:.1f}"
+    served = sum(d["customers_served"] for d in days)
+    planned = sum(d["customers_planned"] for d in days)
+    assert page.inner_text("[data-kpi='served'] b") == f"{served} / {planned}"
+    # a failure's button opens its day and vehicle: the map marks where it stopped and the
+    # customers its π1 planned but it never reached; both SOC charts mark the failure
+    day, v = next((d["day"], u["vehicle"]) for d in days for u in d["vehicles"] if u["failed"])
+    page.click(f"#run-failures .fail-link[data-day='{day}'][data-vehicle='{v}']")
+    assert page.input_value("#day-slider") == str(day)
+    assert page.input_value("#vehicle-select") == str(v)
+    with api(server) as c:
+        plans = c.get(f"/runs/{rid}/days/{day}/plans").json()
+        world = c.get(f"/runs/{rid}/world").json()
+        trs = {
+            u: c.get(
+                f"/runs/{rid}/days/{day}/vehicles/{u}/trace",
+                params={"fields": "z,y,soc", "max_points": 1500},
+            ).json()["executed"]
+            for u in range(world["config"]["n_vehicles"])
+        }
+    summary = next(d for d in days if d["day"] == day)
+    stopped = [u["vehicle"] for u in summary["vehicles"] if u["failed"]]
+    m = chart(page, "chart-map", f"run-{rid}-day-{day}")
+    strand = m["failure: where the vehicle stopped"]
+    assert close(strand["x"], [trs[u]["z"][-1] for u in stopped])
+    assert close(strand["y"], [trs[u]["y"][-1] for u in stopped])
+    nodes = world["nodes"]
+    missed = [
+        n
+        for vp in plans["vehicles"]
+        for n in next(p for p in vp["plans"] if p["seq"] == 0)["served"]
+        if n not in {s["node"] for s in vp["visits"]}
+    ]
+    if missed:  # FAILING's vehicle strands on its way home: every customer reached
+        got = m["missed (planned, not reached)"]
+        assert close(got["x"], [nodes[n]["x"] for n in missed])
+        assert close(got["y"], [nodes[n]["y"] for n in missed])
+    else:
+        assert "missed (planned, not reached)" not in m
+    soc = chart(page, "chart-soc", f"run-{rid}-day-{day}-v{v}")
+    with api(server) as c:
+        tr = c.get(
+            f"/runs/{rid}/days/{day}/vehicles/{v}/trace",
+            params={"fields": "z,y,soc", "max_points": 1500},
+        ).json()["executed"]
+    assert close(soc["failure"]["x"], [tr["t"][-1]]) and close(soc["failure"]["y"], [tr["soc"][-1]])
+    every = chart(page, "chart-soc-all", f"run-{rid}-day-{day}")
+    for u, t in trs.items():
+        assert close(every[f"vehicle {u}"]["y"], t["soc"])
+    assert close(every["failure"]["x"], [trs[u]["t"][-1] for u in stopped])
+    for w, h in ((1400, 900), (390, 844)):
+        pg = at_size(browser, server, f"/#run-{rid}", w, h)
+        try:
+            pg.click(f"#run-failures .fail-link[data-day='{day}'][data-vehicle='{v}']")
+            pg.wait_for_selector(f"#chart-soc[data-rendered='run-{rid}-day-{day}-v{v}']")
+            pg.wait_for_selector(f"#chart-map[data-rendered='run-{rid}-day-{day}']")
+            pg.screenshot(path=str(shots(tmp_path) / f"failed-day-{w}.png"), full_page=True)
+        finally:
+            pg.close()
+        assert not pg.errors, pg.errors
+
+
+def test_compare_picks_a_driven_edge_says_what_is_not_driven_and_diffs_the_configs(
+    page, server, small_pair, browser, tmp_path
+) -> None:
+    a, b = small_pair
+    with api(server) as c:
+        lists = [c.get(f"/runs/{rid}/edges").json() for rid in small_pair]
+        focus = c.get(f"/runs/{a}").json()["config"]["focus_edge"]
+    obs: dict[str, int] = {}
+    for e in (e for lst in lists for e in lst):
+        obs[f"{e['i']}-{e['j']}"] = obs.get(f"{e['i']}-{e['j']}", 0) + e["observations"]
+    fkey = "-".join(map(str, sorted(focus)))
+    assert not obs.get(fkey), f"focus edge {fkey} driven on SMALL's world now: {obs}"
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    for rid in small_pair:
+        page.check(f"tr[data-run-id='{rid}'] input.cmp")
+    page.click("#tab-compare")
+    key = f"compare-{a},{b}"
+    bounds = chart(page, "cmp-bounds", key)
+    # the run view's fallback: the most observed edge stands in, and the note says why
+    edge = page.input_value("#cmp-edge")
+    assert obs[edge] == max(obs.values())
+    i, j = map(int, edge.split("-"))
+    note = page.inner_text("#cmp-bounds-note")
+    assert note.startswith(f"edge {i}–{j} (the most observed")
+    assert f"focus edge {fkey.replace('-', '–')} of #{a} is not driven" in note
+    with api(server) as c:
+        for rid in small_pair:
+            e = c.get(f"/runs/{rid}/edges/{i}/{j}").json()["bounds"]
+            name = next(n for n in bounds if n.startswith(f"#{rid} ") and "energy" not in n)
+            assert close(bounds[name]["y"], [r["time_hi"] for r in e])
+    assert drawn(page, "cmp-bounds", ".scatterlayer .point") >= 2
+    # the undriven focus edge picked: a message where the axes were, no empty axes
+    assert page.locator(f"#cmp-edge option[value='{fkey}']").inner_text().endswith("(not driven)")
+    page.select_option("#cmp-edge", fkey)
+    page.wait_for_function(
+        "() => { const el = document.getElementById('cmp-bounds');"
+        " return el.layout && (el.layout.annotations || []).some("
+        "a => a.text.includes('not driven')); }",
+        timeout=TIMEOUT_MS,
+    )
+    assert page.evaluate("() => document.getElementById('cmp-bounds').data.length") == 0
+    assert not page.evaluate("() => document.getElementById('cmp-bounds').layout.xaxis.visible")
+    # the config diff: what differs, one column per run; what is equal is not listed
+    page.wait_for_selector("#compare-config tr[data-key='p_e']")
+    cells = page.eval_on_selector_all(
+        "#compare-config tr[data-key='p_e'] td", "els => els.map(e => e.textContent)"
+    )
+    assert cells == ["p_e", "0.95", "0.5"]
+    keys = page.eval_on_selector_all(
+        "#compare-config tbody tr", "els => els.map(e => e.dataset.key)"
+    )
+    assert "seed" not in keys and "world.n_customers" not in keys
+    for w, h in ((1400, 900), (390, 844)):
+        pg = at_size(browser, server, f"/#run-{a}&compare={a},{b}&view=compare", w, h)
+        try:
+            pg.wait_for_selector(f"#cmp-bounds[data-rendered='{key}']", timeout=TIMEOUT_MS)
+            pg.screenshot(path=str(shots(tmp_path) / f"compare-{w}.png"), full_page=True)
+        finally:
+            pg.close()
+        assert not pg.errors, pg.errors
+
+
+def plot_share(pg, ids: list[str]) -> dict[str, tuple[int, float, str, float]]:
+    """Per chart: its width, the share of it the plot area gets, the legend's orientation, the
+    plot area's height."""
+    return pg.evaluate(
+        """ids => Object.fromEntries(ids.map(id => { const el = document.getElementById(id);
+            return [id, [el.clientWidth, el._fullLayout._size.w / el.clientWidth,
+                el._fullLayout.legend ? el._fullLayout.legend.orientation : 'none',
+                el._fullLayout._size.h]]; }))""",
+        ids,
+    )
+
+
+RUN_CHARTS = ["chart-map-first", "chart-map", "chart-served", "chart-minsoc", "chart-soc",
+              "chart-soc-all", "chart-bounds", "chart-edge-soc"]  # fmt: skip
+
+
+def test_charts_give_the_plot_the_width_at_laptop_and_phone_sizes(
+    browser, server, failing, tmp_path
+) -> None:
+    rid = failing["id"]
+    n = len(failing["days"])
+    for w, h, min_w in ((1400, 900, 400), (1680, 1000, 450), (390, 844, 330)):
+        pg = at_size(browser, server, f"/#run-{rid}", w, h)
+        try:
+            pg.evaluate(f"() => window.hierctl.openRun({rid})")  # drawn at this size
+            pg.wait_for_selector(f"#chart-edge-soc[data-rendered^='run-{rid}-edge-']")
+            pg.wait_for_selector(f"#chart-soc-all[data-rendered='run-{rid}-day-{n}']")
+            for el, (width, share, legend, height) in plot_share(pg, RUN_CHARTS).items():
+                assert width >= min_w, (w, el, width)
+                assert height >= 170, (w, el, height)  # the legend's rows leave room for data
+                # was 123 px of 447 beside a legend; Fig. 5 keeps a colour bar of the days
+                assert share >= (0.7 if el == "chart-edge-soc" else 0.75), (w, el, share)
+                assert legend in ("h", "none"), (w, el, legend)
+            # day ticks: upright, and thinned so that 20 or 60 days never overlap
+            for days in (20, 60):
+                got = pg.evaluate(
+                    """n => { const src = document.getElementById('chart-served');
+                    const div = document.createElement('div');
+                    div.style.width = src.clientWidth + 'px'; div.style.height = '300px';
+                    document.body.appendChild(div);
+                    const x = Array.from({length: n}, (_, k) => k + 1);
+                    const dtick = window.hierctl.dayStep(n, src.clientWidth);
+                    return Plotly.newPlot(div, [{x, y: x}], {xaxis: {tickmode: 'linear',
+                        tick0: 1, dtick, tickangle: 0}}).then(() => {
+                    const boxes = [...div.querySelectorAll('.xtick text')].map(
+                        t => t.getBoundingClientRect()).filter(r => r.width > 0);
+                    const rot = [...div.querySelectorAll('.xtick text')].some(
+                        t => (t.getAttribute('transform') || '').includes('rotate'));
+                    div.remove();
+                    return {n: boxes.length, rot, overlap: boxes.some((b, k) => k > 0
+                        && b.left < boxes[k - 1].right + 2)}; }); }""",
+                    days,
+                )
+                assert got["n"] >= 4 and not got["rot"] and not got["overlap"], (w, days, got)
+            tick = pg.evaluate("() => document.getElementById('chart-served').layout.xaxis")
+            assert tick["tickangle"] == 0 and tick["dtick"] >= 1
+            pg.screenshot(path=str(shots(tmp_path) / f"run-{w}.png"), full_page=True)
+            if w == 390:
+                # tapping a run in the list (above the views on a phone) goes to the run
+                pg.evaluate("() => window.scrollTo(0, 0)")
+                pg.click(f"tr[data-run-id='{rid}'] td:nth-child(2)")
+                pg.wait_for_function(
+                    "() => Math.abs(document.getElementById('view-run')"
+                    ".getBoundingClientRect().top) < 40",
+                    timeout=10_000,
+                )
+        finally:
+            pg.close()
+        assert not pg.errors, pg.errors
+
+
+def test_the_page_paints_before_plotly_arrives(browser, server, failing) -> None:
+    pg = browser.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    held = []
+    pg.route("**/dashboard/vendor/plotly-*", lambda route: held.append(route))
+    try:
+        pg.goto(server.url + f"/#run-{failing['id']}", wait_until="commit")
+        # the form, the runs list and the run's header are there while plotly is held back
+        pg.wait_for_selector(f"tr[data-run-id='{failing['id']}']", timeout=30_000)
+        pg.wait_for_selector("#run-title:has-text('Run #')", timeout=30_000)
+        assert held and pg.evaluate("typeof window.Plotly") == "undefined"
+        assert (
+            pg.evaluate(
+                "() => getComputedStyle(document.getElementById('chart-served')).animationName"
+            )
+            == "skeleton"
+        )
+        held[0].continue_()
+        pg.wait_for_selector("body[data-ready='1']", timeout=60_000)
+        pg.wait_for_selector(f"#chart-served[data-rendered^='run-{failing['id']}-days-']")
+        assert (
+            pg.evaluate(
+                "() => getComputedStyle(document.getElementById('chart-served')).animationName"
+            )
+            == "none"
+        )
+    finally:
+        pg.close()
+    assert not errors, errors
+
+
+def test_day_one_beside_day_n_and_play_over_the_days(launched, server) -> None:
+    pg, rid = launched["page"], launched["id"]
+    pg.fill("#day-slider", str(DAYS))
+    pg.dispatch_event("#day-slider", "input")
+    first = chart(pg, "chart-map-first", f"run-{rid}-day-1")
+    last = chart(pg, "chart-map", f"run-{rid}-day-{DAYS}")
+    with api(server) as c:
+        ex = {
+            d: c.get(
+                f"/runs/{rid}/days/{d}/vehicles/0/trace",
+                params={"fields": "z,y,soc", "max_points": 1500},
+            ).json()["executed"]
+            for d in (1, DAYS)
+        }
+    for m, d in ((first, 1), (last, DAYS)):
+        if len(ex[d]["z"]) > 1:
+            assert close(m["vehicle 0 executed"]["x"], ex[d]["z"])
+    boxes = pg.evaluate(
+        """() => ['chart-map-first', 'chart-map'].map(id => {
+            const r = document.getElementById(id).getBoundingClientRect();
+            return [r.left, r.top, r.width]; })"""
+    )
+    assert boxes[0][0] + boxes[0][2] <= boxes[1][0] and abs(boxes[0][1] - boxes[1][1]) < 2
+    # play: from the last day it starts over at day 1 and steps to the last, then stops
+    pg.evaluate(
+        """() => { window.__days = []; new MutationObserver(() => window.__days.push(
+            document.getElementById('day-label').textContent)).observe(
+            document.getElementById('day-label'), {childList: true, characterData: true,
+            subtree: true}); }"""
+    )
+    pg.click("#day-play")
+    pg.wait_for_function(
+        "() => document.getElementById('day-play').getAttribute('aria-pressed') === 'false'",
+        timeout=TIMEOUT_MS,
+    )
+    seen = [int(d) for d in pg.evaluate("window.__days")]
+    assert [d for k, d in enumerate(seen) if k == 0 or d != seen[k - 1]] == list(range(1, DAYS + 1))
+    chart(pg, "chart-map", f"run-{rid}-day-{DAYS}")
+
+
+def test_keyboard_opens_runs_and_ticks_them(page, server, launched, failing) -> None:
+    page.evaluate("() => window.hierctl.refreshRuns()")
+    a, b = launched["id"], failing["id"]
+    page.focus(f"tr[data-run-id='{a}']")
+    page.keyboard.press("Enter")
+    page.wait_for_selector(f"#run-title:has-text('Run #{a}')")
+    ids = page.eval_on_selector_all("tr.run-row", "els => els.map(e => Number(e.dataset.runId))")
+    page.focus(f"tr[data-run-id='{ids[0]}']")
+    page.keyboard.press("ArrowDown")
+    assert page.evaluate("document.activeElement.dataset.runId") == str(ids[1])
+    page.focus(f"tr[data-run-id='{b}']")
+    page.keyboard.press("Enter")
+    page.wait_for_selector(f"#run-title:has-text('Run #{b}')")
+    page.keyboard.press("Tab")  # into the row: its compare box
+    assert page.evaluate("document.activeElement.classList.contains('cmp')")
+    page.keyboard.press("Space")
+    assert page.evaluate(f"window.hierctl.state.compare.has({b})")
+    page.keyboard.press("Space")
+    assert not page.evaluate(f"window.hierctl.state.compare.has({b})")
+    # the day slider and the choosers are plain controls: the keyboard moves them
+    page.focus("#day-slider")
+    before = int(page.input_value("#day-slider"))
+    page.keyboard.press("Home")
+    assert int(page.input_value("#day-slider")) == 1 <= before
+    chart(page, "chart-served", f"run-{b}-days-{len(failing['days'])}")

@@ -95,7 +95,8 @@ function countAxis(title, values) {
 
 // Legends above the plot, in rows (a right-hand legend took half of a laptop-width chart and
 // all of a phone's); plotly grows the top margin to fit them.
-const LEGEND = { orientation: "h", x: 0, xanchor: "left", y: 1.02, yanchor: "bottom", font: { size: 11 } };
+const LEGEND = { orientation: "h", x: 0, xanchor: "left", y: 1.02, yanchor: "bottom",
+  font: { size: 11 } };
 
 function layout(extra = {}) {
   return {
@@ -1230,7 +1231,7 @@ async function renderEdgeSoc(edge, key) {
     showlegend: false, hoverinfo: "skip",
     marker: { color: [d0], cmin: d0, cmax: d0 + span, showscale: true,
       colorscale: RAMP.map((c, k) => [k / (RAMP.length - 1), `rgb(${c.join(",")})`]),
-      colorbar: { title: { text: "day", side: "right" }, thickness: 10, len: 0.9,
+      colorbar: { title: { text: "day", side: "top" }, thickness: 9, xpad: 4, len: 0.9,
         tickmode: "linear", tick0: d0, dtick: dayStep(span + 1, 260) } } });
   note("chart-edge-soc", `edge ${edge.i}–${edge.j}, ${dir[0]}→${dir[1]} · `
     + `the latest ${count(obs.length, "traversal")} of days ${obs[0].day}–${obs[obs.length - 1].day}`);
