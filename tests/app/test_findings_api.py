@@ -47,12 +47,16 @@ def test_findings_of_three_runs_match_their_days(server, trio) -> None:
         r = c.get("/findings", params=trio)
         assert r.status_code == 200, r.text
         got = r.json()
-        want = paper_findings(*(_outline_from_days(c, trio[k]) for k in trio))
+        outlines = {k: _outline_from_days(c, trio[k]) for k in trio}
+        want = paper_findings(*outlines.values())
+        want_days = {k: o.failures for k, o in outlines.items()}
         two = c.get("/findings", params={"pe095": trio["pe095"], "pe05": trio["pe05"]}).json()
     assert got["runs"] == trio and got["days"] == 3 and set(got["checks"]) == set(CHECKS)
     assert got["passed"] == want.passed and got["measured"] == want.measured
     assert got["passed"]["rise"] is None  # three days cannot show a rise
-    assert got["passed"]["ondiv"] is not None
+    # two runs given decide ondiv, unless neither failed on their days (0 vs 0: undecided)
+    neither = not any(want_days["pe05"]) and not any(want_days["on_divergence"])
+    assert (got["passed"]["ondiv"] is None) == neither
     assert two["passed"]["ondiv"] is None and two["measured"]["ondiv"] == "no on_divergence run"
 
 

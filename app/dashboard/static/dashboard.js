@@ -361,8 +361,13 @@ function newRunRow(id) {
 
 async function cancelRun(id) {
   try {
-    await api(`/runs/${id}/cancel`, { method: "POST" });
-    if (id === state.runId) $("run-live").textContent = "cancel requested: the run stops at the end of its current day";
+    const run = await api(`/runs/${id}/cancel`, { method: "POST" });
+    if (id === state.runId) {
+      $("run-live").textContent = "cancel requested: the run stops at the end of its current day";
+      // the header shows the pending cancel at once, from the API's answer (the run may stop
+      // before the next read of it)
+      if (state.run && state.world) { state.run = { ...state.run, ...run }; renderRunHead(false); }
+    }
   } catch (e) {
     $("run-live").textContent = `cancel #${id}: ${e.message}`;
   }
