@@ -13,8 +13,9 @@ from sim.engine import run
 from sim.presets import preset
 from sim.results import to_dict
 
-# issue 17: the walk-based unservable set and the LMPC's acceleration weight 1e-4
-GOLDEN = "9afcf3203660b02ec2cd1e05d0606227962209251cdba3fa864fe630f6cd9022"
+# issue 17: the walk-based unservable set and the LMPC's acceleration weight 1e-4; then the
+# config's new level0.batch_solver field (issue 19), the numbers unchanged
+GOLDEN = "2f4fe4d5006fab36a6e02b28b8ff33ce089f1e9a7934b8a8905e6e955406f95b"
 
 
 def result_digest(result: dict) -> str:
