@@ -18,7 +18,7 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 from app import dashboard
-from app.api import errors
+from app.api import errors, openapi
 from app.api.routes import (
     days,
     edges,
@@ -31,9 +31,11 @@ from app.api.routes import (
     traces,
     world,
 )
+from app.body_limit import BodyLimit
 from app.cluster import connect
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
+from app.plan_worker import PlanPool
 from app.settings import Settings
 from app.supervisor import Supervisor
 
@@ -61,9 +63,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             client, factory, url, settings, scheduler=settings.scheduler
         )
         supervisor.start()
+        app.state.plan_pool = plans = PlanPool(settings)
+        plans.stop_on_signals()  # a SIGTERM stops the plans, not only new requests
         try:
             yield
         finally:
+            plans.stop_all()
             supervisor.stop()
             if not settings.scheduler:  # the embedded workers stop with us
                 stopped = supervisor.interrupt_submitted()
@@ -88,6 +93,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     errors.install(app)
+    openapi.install(app)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     for r in (runs, world, days, traces, edges, events, plan, presets, findings, studies):
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)

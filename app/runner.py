@@ -31,6 +31,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory
+from app.errors import public_reason
 from app.history import day_bounds, level0_history, restore_history, start_bounds
 from app.lifecycle import RunStatus, lease_expired, transition
 from sim.config import RunConfig
@@ -219,7 +220,9 @@ def execute_run(
             log.error("run %s: database unavailable (%s); left to expire", run_id, db_reason(e))
             return "lost"
         except Exception as e:
-            error = f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=8)}"
+            # the traceback goes to the worker's log; the run keeps a short reason only
+            log.error("run %s failed:\n%s", run_id, traceback.format_exc())
+            error = public_reason(f"{type(e).__name__}: {e}")
             _when_available(
                 lambda: _finish(factory, run_id, claim, "fail", error=error),
                 f"run {run_id}: recording its failure",

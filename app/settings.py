@@ -73,6 +73,56 @@ class Settings(BaseSettings):
     max_study_runs: int = Field(
         500, ge=1, description="Cap on the runs of one study (seeds × P_E × modes × populations)."
     )
+    max_body_bytes: int = Field(
+        1 << 20,
+        ge=1024,
+        description="Largest request body: a larger one is a 413 before it is read [bytes].",
+    )
+    max_run_steps: int = Field(
+        10_000_000,
+        ge=1,
+        description="Cap on a run's estimated size: control steps × vehicles × days, each "
+        "vehicle-day counted as time_limit / level0.dt steps (the trace rows it may store).",
+    )
+    plan_concurrency: int = Field(
+        2,
+        ge=1,
+        le=64,
+        description="POST /plan computations at once per server process; "
+        "one more is a 429 with Retry-After.",
+    )
+    plan_timeout_s: float = Field(
+        30.0,
+        gt=0,
+        le=3600,
+        description="Wall-clock limit of one POST /plan computation: "
+        "past it the planner process is killed and the request is a 503 [s].",
+    )
+    plan_memory_mb: int = Field(
+        2048,
+        ge=256,
+        description="Address-space limit (RLIMIT_AS) of a POST /plan planner "
+        "process: beyond it the plan is a 503, the server's own memory untouched [MiB].",
+    )
+    plan_work_labels: int = Field(
+        500_000,
+        ge=1000,
+        description="Work budget of each exact route search in POST /plan "
+        "(labels, as Route.work counts them): past it the search returns the best route it "
+        "reached and the plan says optimal: false.",
+    )
+    plan_work_s: float = Field(
+        20.0,
+        gt=0,
+        description="Soft time budget of one POST /plan: past it every route "
+        "search stops at its best so far (optimal: false); keep it below plan_timeout_s [s].",
+    )
+    shutdown_grace_s: float = Field(
+        10.0,
+        ge=0,
+        description="On SIGTERM, how long requests still in progress may finish "
+        "before they are cancelled (uvicorn's graceful-shutdown timeout) [s].",
+    )
     events_poll_s: float = Field(
         0.25, gt=0, description="How often the event stream looks for new events [s]."
     )

@@ -36,15 +36,25 @@ groups are sorted, so the calls of one plan (same problem, same start) share eve
 subset: re-solving a group with a customer more or less builds only the sets holding it.
 A call still counts all the labels of its search in ``Route.work``, shared or not, and
 returns exactly the route of the search without sharing.
+
+Budget. The search is exponential in the group's size. Inside :func:`work_budget` a call
+stops after the set at which its labels (counted as ``Route.work`` counts them, shared or
+not, so the cut does not depend on what earlier calls left in the lattice) exceed the
+budget's ``labels``, or the budget's deadline has passed; it returns the best route among
+the sets it reached (``Route.exact`` False) and the budget records which bound it reached.
+Without a budget, or within it, the search and its route are unchanged.
 """
 
 from __future__ import annotations
 
 import itertools
 import threading
+import time
 import weakref
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -66,6 +76,45 @@ class Route:
     feasible: bool
     # labels the exact search expanded: its deterministic work, what DM1's budget counts
     work: int = field(default=0, compare=False)
+    # False: the search stopped at its work budget (best route of the sets it reached)
+    exact: bool = field(default=True, compare=False)
+
+
+@dataclass
+class WorkBudget:
+    """Bounds on each search of :func:`route_group` run inside :func:`work_budget`."""
+
+    labels: int | None = None  # labels one search may count (as Route.work counts them)
+    deadline: float | None = None  # time.monotonic() after which every search stops
+    reached: str | None = None  # the first bound a search stopped at: "labels" or "seconds"
+
+    def exceeded(self, work: int) -> bool:
+        """Whether a search with ``work`` labels so far must stop (and record why)."""
+        why = None
+        if self.labels is not None and work > self.labels:
+            why = "labels"
+        elif self.deadline is not None and time.monotonic() > self.deadline:
+            why = "seconds"
+        if why is not None and self.reached is None:
+            self.reached = why
+        return why is not None
+
+
+_BUDGET: ContextVar[WorkBudget | None] = ContextVar("routing_budget", default=None)
+
+
+@contextmanager
+def work_budget(labels: int | None = None, seconds: float | None = None) -> Iterator[WorkBudget]:
+    """Bound every :func:`route_group` search in this context (thread, task) by ``labels``
+    per search and a common deadline ``seconds`` from now; yields the budget, whose
+    ``reached`` tells whether any search stopped short."""
+    deadline = None if seconds is None else time.monotonic() + seconds
+    budget = WorkBudget(labels, deadline)
+    token = _BUDGET.set(budget)
+    try:
+        yield budget
+    finally:
+        _BUDGET.reset(token)
 
 
 @dataclass(frozen=True)
@@ -334,19 +383,28 @@ def route_group(
             sets[0] = served([lab for labs in buckets.values() for lab in labs], ())
         layers.append([0])
     work = 0
+    budget = _BUDGET.get()
+    cut = False
     while layers:
         layer = layers[-1]
-        work += sum(len(sets[m].labels) for m in layer)  # type: ignore[union-attr]
-        if len(layers) > n:
+        if not cut:  # a cut layer's labels were counted set by set
+            work += sum(len(sets[m].labels) for m in layer)  # type: ignore[union-attr]
+        if len(layers) > n or cut:
             break
         here = set(layer)
         nxt = []
+        ahead = work  # labels counted so far, with the sets of this layer reached yet
         for m in dict.fromkeys([m | b for m in layer for b, _ in bits if not m & b]):
             entry = sets.get(m, _MISSING)
             if entry is _MISSING:
                 entry = sets[m] = build(m, here)
             if entry is not None:
                 nxt.append(m)
+                if budget is not None:
+                    ahead += len(entry.labels)  # type: ignore[union-attr]
+                    if budget.exceeded(ahead):
+                        cut, work = True, ahead
+                        break
         if not nxt:
             break
         layers.append(nxt)
@@ -367,7 +425,7 @@ def route_group(
             break
     if best is None:
         nodes = (s,) if s == depot else (s, depot)
-        return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False, work)
+        return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False, work, not cut)
     path: list[int] = []
     lab: list | None = best
     while lab is not None:
@@ -379,7 +437,7 @@ def route_group(
     charge = distribute_charge(problem, path, soc0, charge_policy)
     travel = sum(problem.time[a, b] for a, b in itertools.pairwise(path))
     done = tuple(v for v in path if problem.kinds[v] is NodeKind.CUSTOMER and v != s)
-    return Route(tuple(path), charge, done, float(travel + sum(charge)), True, work)
+    return Route(tuple(path), charge, done, float(travel + sum(charge)), True, work, not cut)
 
 
 def _close(

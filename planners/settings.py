@@ -49,11 +49,16 @@ class Level1Settings(BaseModel):
         "same total, the minimum the route needs.",
     )
     clustering_restarts: int = Field(
-        3, ge=1, description="Number of clustering seeds (farthest-first rotations) tried by DM1."
+        3,
+        ge=1,
+        le=100,
+        description="Number of clustering seeds (farthest-first rotations) tried by DM1; at "
+        "most 100 (each restart is a k-medoids pass: unbounded, one plan could take hours).",
     )
     improvement_budget: int = Field(
         100_000,
         ge=0,
+        le=100_000_000,  # ~10^3 times the default: a bound, so no setting plans for hours
         description="Work budget of DM1's relocate/swap improvement of the clustering: the "
         "labels its exact group re-solves may expand in total (Route.work; a re-solve of a "
         "group seen before is free). The improvement stops when a pass finds nothing better "

@@ -1,21 +1,66 @@
 """Error bodies: ``{"detail": "field: reason", "errors": [{"field", "reason"}]}`` for every error.
 
 FastAPI's own validation errors (422) are rewritten to the same shape, naming the field as a
-dotted path inside the body, query or path. A database that cannot be written (SQLite locked
-by another process beyond the busy timeout) is a 503 with ``Retry-After``, not a 500.
+dotted path inside the body, query or path; so are Starlette's (404 of an unknown path, 405
+with an ``Allow`` that lists every method of the path, 413 of app/body_limit.py) and any
+unexpected error (a 500 whose traceback goes to the log, never to the client). ``OPTIONS``
+on a path is a 204 whose ``Allow`` lists its methods. A database that cannot be written
+(SQLite locked by another process beyond the busy timeout) is a 503 with ``Retry-After``.
 """
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, Field
 from sqlalchemy.exc import OperationalError
+from starlette.exceptions import HTTPException
+from starlette.routing import Match
 
 from app.db.session import db_reason
 from app.errors import ApiError
 
 RETRY_AFTER_S = 5  # what a 503 asks the client to wait: a busy timeout has already passed
+log = logging.getLogger("hierctl.api")
+
+
+class FieldError(BaseModel):
+    field: str | None = Field(description="The input at fault, a dotted path; null: none.")
+    reason: str
+
+
+class ErrorBody(BaseModel):
+    """The body of every error response."""
+
+    detail: str = Field(description="'field: reason' of each error, joined by '; '.")
+    errors: list[FieldError]
+
+
+def body(reason: str, field: str | None = None) -> dict:
+    return {"detail": f"{field}: {reason}" if field else reason,
+            "errors": [{"field": field, "reason": reason}]}  # fmt: skip
+
+
+METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at the request's path (Starlette's 405 names only the
+    first route's), with HEAD for GET and OPTIONS: each method probed against the routes."""
+    methods = {
+        m
+        for m in METHODS
+        for route in request.app.router.routes
+        if route.matches({**request.scope, "method": m})[0] is Match.FULL
+    }
+    if "GET" in methods:
+        methods.add("HEAD")
+    if methods:
+        methods.add("OPTIONS")
+    return sorted(methods)
 
 
 def _field(loc: tuple | list) -> str:
@@ -36,8 +81,24 @@ def _error(e: dict) -> dict[str, str]:
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
-        errors = [{"field": exc.field, "reason": exc.message}]
-        return JSONResponse({"detail": exc.detail, "errors": errors}, status_code=exc.status)
+        headers = {"Retry-After": str(exc.retry_after)} if exc.retry_after else None
+        return JSONResponse(body(exc.message, exc.field), exc.status, headers=headers)
+
+    @app.exception_handler(HTTPException)
+    async def _http_error(request: Request, exc: HTTPException) -> Response:
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            allow = allowed_methods(request)
+            if request.method == "OPTIONS" and allow:
+                return Response(status_code=204, headers={"Allow": ", ".join(allow)})
+            headers["Allow"] = ", ".join(allow)
+        field = "body" if exc.status_code == 413 else None
+        return JSONResponse(body(str(exc.detail), field), exc.status_code, headers=headers)
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception) -> JSONResponse:
+        log.error("%s %s failed", request.method, request.url.path, exc_info=exc)
+        return JSONResponse(body("internal error; the server's log has the details"), 500)
 
     @app.exception_handler(OperationalError)
     async def _database_unavailable(_: Request, exc: OperationalError) -> JSONResponse:

@@ -88,6 +88,8 @@ def serve(
             port=port,
             workers=workers,
             log_level=log_level,
+            # then requests still in progress are cancelled (a plan's process is killed)
+            timeout_graceful_shutdown=settings.shutdown_grace_s,
         )
     finally:
         if cluster is not None:

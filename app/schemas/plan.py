@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+# Strict at the edge: true is no count, "3" no number, Infinity no time (a 422 each)
+STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
 
 class PlanNode(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     kind: Literal["depot", "customer", "charger"]
 
@@ -16,7 +20,7 @@ class PlanNode(BaseModel):
 class PlanEdge(BaseModel):
     """Weights of edge (i, j): T̂ and Ê directly, or bounds (the upper ones are planned with)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     i: int = Field(..., ge=0)
     j: int = Field(..., ge=0)
@@ -46,7 +50,7 @@ class PlanEdge(BaseModel):
 
 
 class PlanRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     nodes: list[PlanNode] = Field(..., min_length=2, description="Node kinds; one depot.")
     edges: list[PlanEdge] = Field(..., description="Every pair of nodes (undirected by default).")
@@ -59,6 +63,10 @@ class PlanRequest(BaseModel):
     settings: dict[str, Any] = Field(
         default_factory=dict, description="Overrides of the Level 1 settings (DM1's knobs)."
     )
+
+    def settings_json(self) -> str:
+        """The settings overrides as JSON: validated in strict JSON mode at the edge."""
+        return json.dumps(self.settings)
 
 
 class PlanStop(BaseModel):
@@ -86,3 +94,11 @@ class PlanResponse(BaseModel):
     n_served: int
     total_time: float
     solve_s: float
+    optimal: bool = Field(
+        description="Every route is the exact optimum of its vehicle's group: no route search "
+        "stopped at the server's work budget (DM1's clustering is a heuristic either way)."
+    )
+    bound: Literal["labels", "seconds"] | None = Field(
+        description="The work bound a route search stopped at (plan_work_labels per search, "
+        "plan_work_s per plan); null when optimal."
+    )

@@ -31,10 +31,13 @@ RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "in
 class RunCreate(BaseModel):
     """A new run: a preset, top-level choices, and ``config`` for any other override."""
 
-    model_config = ConfigDict(extra="forbid")
+    # strict: "days": true is no count (it was read as 1); "" no preset name (it was the default)
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     preset: str | None = Field(
-        None, description="Named preset (GET /presets); default 'paper', or the source run's."
+        None,
+        min_length=1,
+        description="Named preset (GET /presets); default 'paper', or the source run's.",
     )
     seed: int | None = Field(
         None, ge=0, le=DB_INT_MAX, description="Seed of the world and the daily α."
@@ -58,7 +61,7 @@ class RunCreate(BaseModel):
 
 
 class RunExtend(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     days: int = Field(..., ge=1, description="Days to add after the run's last day.")
 

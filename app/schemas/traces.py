@@ -40,7 +40,11 @@ class TraceOut(BaseModel):
     day: int
     vehicle: int
     n_steps: int = Field(..., description="Rows of the full trace (one per control step).")
-    every: int = Field(..., description="Kept every n-th row (and the last).")
+    every: int | None = Field(
+        ...,
+        description="Kept every n-th row (and the last); null with max_points, whose rows "
+        "are evenly spaced, not a stride.",
+    )
     executed: dict[str, list[float | int | None]] = Field(
         ..., description="Column per field: t, z, y, theta, v, soc, a, delta, edge_from, ..."
     )

@@ -1,0 +1,152 @@
+"""POST /plan in planner processes of their own: bounded in time, memory and number.
+
+A forkserver (started once, with the planner imported) forks one process per plan, so a plan
+costs no event-loop time and none of the server's memory: its address space is capped
+(RLIMIT_AS), and a plan past its wall-clock limit, whose client went away, or still running
+when the server stops, is killed. At most ``plan_concurrency`` run at once per server process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import resource
+import signal
+import time
+from collections.abc import Awaitable, Callable
+from multiprocessing.connection import Connection
+from typing import Any
+
+from starlette.concurrency import run_in_threadpool
+
+from app.errors import ApiError, InvalidInput
+from app.settings import Settings
+
+log = logging.getLogger("hierctl.plan")
+_CTX = multiprocessing.get_context("forkserver")
+_CTX.set_forkserver_preload(["app.plan_compute"])
+POLL_S = 0.02  # how often a waiting request looks at its planner and its client
+RETRY_AFTER_S = 5
+
+
+class Busy(ApiError):
+    """Every planner slot is taken: retry after ``RETRY_AFTER_S``."""
+
+    status = 429
+    retry_after = RETRY_AFTER_S
+
+
+class PlanFailed(ApiError):
+    """The planner process hit a limit or stopped: a short reason, the rest in the log."""
+
+    status = 503
+    retry_after = RETRY_AFTER_S
+
+
+def _child(conn: Connection, args: tuple, memory_bytes: int) -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    from app.plan_compute import compute
+
+    try:
+        conn.send(("ok", compute(*args)))
+    except InvalidInput as e:
+        conn.send(("invalid", (e.message, e.field)))
+    except MemoryError:
+        conn.send(("memory", None))
+    except Exception:
+        log.exception("POST /plan failed")  # the traceback stays in the server's log
+        conn.send(("error", None))
+
+
+class PlanPool:
+    """The planner processes of one server process."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.running: set[multiprocessing.process.BaseProcess] = set()
+        self.stopping = False
+
+    def stop_all(self) -> None:
+        """Kill every planner (the server stops); their requests end with a 503."""
+        self.stopping = True
+        for p in list(self.running):
+            if p.pid is not None:
+                p.kill()
+
+    def stop_on_signals(self) -> None:
+        """On SIGTERM/SIGINT kill the planners first, then do what was installed (uvicorn's
+        graceful shutdown, which would otherwise wait for each plan to end)."""
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            prev = signal.getsignal(sig)
+            if not callable(prev):
+                continue
+
+            def handler(signum: int, frame: Any, prev: Callable = prev) -> None:
+                self.stop_all()
+                prev(signum, frame)
+
+            signal.signal(sig, handler)
+
+    async def run(
+        self, body: dict, level1: dict, is_disconnected: Callable[[], Awaitable[bool]]
+    ) -> dict:
+        """The plan's PlanResponse JSON, or an ApiError (429, 422, 503)."""
+        s = self.settings
+        if self.stopping:
+            raise PlanFailed("the server is shutting down; retry later")
+        if len(self.running) >= s.plan_concurrency:
+            raise Busy(f"{s.plan_concurrency} plans are being computed; retry later")
+        recv, send = _CTX.Pipe(duplex=False)
+        args = (body, level1, s.plan_work_labels, s.plan_work_s)
+        proc = _CTX.Process(target=_child, args=(send, args, s.plan_memory_mb << 20), daemon=True)
+        self.running.add(proc)
+        try:
+            await run_in_threadpool(proc.start)
+            send.close()
+            kind, value = await self._wait(proc, recv, is_disconnected)
+        finally:
+            self.running.discard(proc)
+            if proc.is_alive():
+                proc.kill()
+            await run_in_threadpool(proc.join)
+            recv.close()
+        if kind == "ok":
+            return value
+        if kind == "invalid":
+            raise InvalidInput(*value)
+        if kind == "memory":
+            raise PlanFailed(f"the plan needs more than this server's {s.plan_memory_mb} MiB")
+        raise PlanFailed("the planner failed; see the server's log")
+
+    async def _wait(
+        self,
+        proc: multiprocessing.process.BaseProcess,
+        recv: Connection,
+        is_disconnected: Callable[[], Awaitable[bool]],
+    ) -> tuple[str, Any]:
+        deadline = time.monotonic() + self.settings.plan_timeout_s
+        while True:
+            dead = False
+            if recv.poll():
+                try:
+                    return recv.recv()
+                except EOFError:  # it ended without an answer: killed or crashed
+                    dead = True
+            elif not proc.is_alive():
+                if recv.poll():
+                    continue  # its answer came just before it ended
+                dead = True
+            if dead:
+                if self.stopping:
+                    raise PlanFailed("the server is shutting down; retry later")
+                log.error("POST /plan: the planner process ended with code %s", proc.exitcode)
+                raise PlanFailed("the planner stopped before it had a plan (out of memory?)")
+            if time.monotonic() > deadline:
+                raise PlanFailed(
+                    f"the plan took longer than this server's {self.settings.plan_timeout_s:g} s"
+                )
+            if await is_disconnected():
+                log.info("POST /plan: the client went away; its planner was stopped")
+                raise PlanFailed("the client disconnected")
+            await asyncio.sleep(POLL_S)
