@@ -46,7 +46,8 @@ async def plan(
     try:
         l1 = Level1Settings.model_validate_json(body.settings_json(), strict=True)
     except ValidationError as e:
-        raise InvalidInput(validation_message(e), "settings") from None
+        field, _, reason = validation_message(e).partition(": ")
+        raise InvalidInput(reason, f"settings.{field}" if reason else "settings") from None
     pool = request.app.state.plan_pool
     out = await pool.run(
         body.model_dump(mode="json"), l1.model_dump(mode="json"), request.is_disconnected

@@ -1,0 +1,258 @@
+"""Bounded work and an honest contract (issue 18), against a real ``hierctl serve``.
+
+One server with small limits: a 2 s wall-clock limit and one slot for POST /plan, a 64 KiB
+body cap; each test asserts what the server does at a limit and that it still serves.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections.abc import Iterator
+
+import httpx
+import numpy as np
+import pytest
+from sqlalchemy import create_engine, text
+from sqlalchemy.pool import NullPool
+
+from app.errors import public_reason
+from tests.app.conftest import Server
+
+LIMITS = {
+    "HIERCTL_PLAN_CONCURRENCY": "1",
+    "HIERCTL_PLAN_TIMEOUT_S": "2",
+    "HIERCTL_PLAN_WORK_S": "1000",  # only the labels budget or the wall clock stop a plan
+    "HIERCTL_PLAN_WORK_LABELS": "1000000000",
+    "HIERCTL_MAX_BODY_BYTES": str(64 << 10),
+}
+
+
+def graph(n_customers: int, fleet_size: int = 2, time_limit: float = 300.0) -> dict:
+    rng = np.random.default_rng(3)
+    kinds = ["depot"] + ["customer"] * n_customers + ["charger"]
+    pos = rng.uniform(0, 100, size=(len(kinds), 2))
+    edges = []
+    for i in range(len(kinds)):
+        for j in range(i + 1, len(kinds)):
+            d = float(np.hypot(*(pos[i] - pos[j])))
+            edges.append({"i": i, "j": j, "time": d / 5 + 2, "energy": 0.4 * d})
+    return {
+        "nodes": [{"kind": k} for k in kinds],
+        "edges": edges,
+        "fleet_size": fleet_size,
+        "time_limit": time_limit,
+    }
+
+
+HARD = graph(16, fleet_size=1, time_limit=2000.0)  # ~150 s and ~800 MB unbounded (the issue)
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    s = Server(tmp_path_factory.mktemp("limits"), run_workers=1, env=LIMITS).start()
+    try:
+        yield s
+    finally:
+        s.stop()
+
+
+def _planners(srv: Server) -> list[int]:
+    """Pids of the server's planner processes (children of its forkserver)."""
+    import psutil
+
+    procs = psutil.Process(srv.proc.pid).children(recursive=True)
+    server = {p.pid for p in procs if "forkserver" in " ".join(p.cmdline())}
+    return [p.pid for p in procs if p.ppid() in server]
+
+
+def _wait_no_planners(srv: Server, timeout: float = 5.0) -> None:
+    t0 = time.monotonic()
+    while _planners(srv):
+        assert time.monotonic() - t0 < timeout, "a planner process outlived its request"
+        time.sleep(0.05)
+
+
+def test_a_plan_within_budget_is_optimal(srv) -> None:
+    with srv.client() as c:
+        r = c.post("/plan", json=graph(5))
+    assert r.status_code == 200, r.text
+    assert r.json()["optimal"] is True and r.json()["bound"] is None
+
+
+def test_the_router_budget_returns_the_best_plan_found(srv) -> None:
+    # the same search, with the labels budget lowered in-process: the route is cut short
+    from app.plan_compute import compute
+
+    out = compute(HARD, {}, labels=20_000, seconds=1000)
+    assert out["optimal"] is False and out["bound"] == "labels"
+    assert out["plans"][0]["feasible"] and out["n_served"] >= 1
+    full = compute(graph(5), {}, labels=20_000, seconds=1000)
+    assert full["optimal"] is True
+
+
+def test_a_plan_past_its_wall_clock_limit_is_a_503_and_the_server_stays_responsive(srv) -> None:
+    got: dict = {}
+
+    def slow() -> None:
+        with srv.client() as c:
+            got["r"] = c.post("/plan", json=HARD)
+
+    t = threading.Thread(target=slow)
+    t0 = time.monotonic()
+    t.start()
+    time.sleep(0.5)
+    h0 = time.monotonic()
+    assert httpx.get(f"{srv.url}/healthz", timeout=5).status_code == 200
+    assert time.monotonic() - h0 < 1.0  # the event loop is not computing the plan
+    with srv.client() as c:  # the one slot is taken: 429 with Retry-After
+        busy = c.post("/plan", json=graph(3))
+    assert busy.status_code == 429 and int(busy.headers["Retry-After"]) > 0
+    assert busy.json()["errors"][0]["reason"]
+    t.join()
+    r = got["r"]
+    assert r.status_code == 503 and "longer than" in r.json()["detail"], r.text
+    assert int(r.headers["Retry-After"]) > 0
+    assert time.monotonic() - t0 < 6
+    _wait_no_planners(srv)
+
+
+def test_a_client_that_goes_away_stops_its_plan(srv) -> None:
+    with pytest.raises(httpx.ReadTimeout), srv.client() as c:
+        c.post("/plan", json=HARD, timeout=0.7)
+    _wait_no_planners(srv, timeout=1.5)  # killed at the disconnect, not at the 2 s limit
+    with srv.client() as c:
+        assert c.post("/plan", json=graph(3)).status_code == 200  # the slot is free
+
+
+def test_bodies_over_the_limit_are_413_before_parsing(srv) -> None:
+    big = b'{"x": "' + b"a" * (100 << 10) + b'"}'
+    with srv.client() as c:
+        r = c.post("/runs", content=big, headers={"content-type": "application/json"})
+        assert r.status_code == 413, r.text
+        assert r.json()["errors"][0]["field"] == "body"
+
+        def chunks() -> Iterator[bytes]:  # no Content-Length: the bytes are counted
+            yield big[: 50 << 10]
+            yield big[50 << 10 :]
+
+        r = c.post("/plan", content=chunks(), headers={"content-type": "application/json"})
+        assert r.status_code == 413, r.text
+        assert c.get("/runs").json()["total"] == 0  # nothing stored
+    assert httpx.get(f"{srv.url}/healthz").status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "field"),
+    [
+        ("/runs", {"preset": ""}, "preset"),
+        ("/runs", {"days": True}, "days"),
+        ("/runs", {"config": {"world": None}}, "config.world"),
+        ("/runs", {"config": {"world": {"n_vehicles": True}}}, "config.world.n_vehicles"),
+        ("/runs", {"config": {"level1": {"clustering_restarts": 10**9}}}, None),
+        ("/runs", {"config": {"level0": {"dt": 1e-9}}}, "config.level0.dt"),
+        ("/runs", {"config": {"world": {"grid_size": 1e308}}}, "config.world.grid_size"),
+        ("/runs", {"config": {"world": {"time_limit": 1e-9}}}, "config.world.time_limit"),
+        ("/runs", {"days": 365, "config": {"world": {"time_limit": 1e5}}}, "config"),
+        ("/plan", {**graph(3), "fleet_size": True}, "fleet_size"),
+        ("/plan", {**graph(3), "settings": {"clustering_restarts": 10**6}}, None),
+        ("/plan", {**graph(3), "settings": {"clustering_restarts": True}}, None),
+    ],
+)
+def test_nonsense_and_resource_exhausting_configs_are_422(srv, path, body, field) -> None:
+    with srv.client() as c:
+        r = c.post(path, json=body)
+        assert r.status_code == 422, r.text
+        err = r.json()["errors"][0]
+        assert err["reason"]
+        if field is not None:
+            assert err["field"] == field, err
+        else:
+            assert "clustering_restarts" in err["field"], err
+        assert c.get("/runs").json()["total"] == 0  # accepted nothing
+
+
+def test_an_infinite_time_limit_is_422(srv) -> None:
+    raw = json.dumps(graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
+    with srv.client() as c:
+        r = c.post("/plan", content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "time_limit", r.text
+
+
+def test_a_stored_error_is_served_without_traceback_or_paths(srv) -> None:
+    with srv.client() as c:
+        run = c.post("/runs", json={"preset": "small", "days": 1}).json()
+        c.post(f"/runs/{run['id']}/cancel")
+        tb = (
+            "MemoryError: Unable to allocate 29.6 GiB in /srv/hierctl/sim/engine.py\n"
+            'Traceback (most recent call last):\n  File "/srv/hierctl/app/runner.py"'
+        )
+        engine = create_engine(srv.db_url, poolclass=NullPool)
+        with engine.begin() as conn:
+            conn.execute(
+                text("UPDATE runs SET error = :e WHERE id = :i"), {"e": tb, "i": run["id"]}
+            )
+        engine.dispose()
+        got = c.get(f"/runs/{run['id']}").json()["error"]
+    assert got == "MemoryError: Unable to allocate 29.6 GiB in <path>"
+    assert public_reason("its Dask worker tcp://127.0.0.1:1 closed; POST .../resume") == (
+        "its Dask worker tcp://127.0.0.1:1 closed; POST .../resume"
+    )
+
+
+def test_the_openapi_document_describes_every_error(srv) -> None:
+    spec = httpx.get(f"{srv.url}/openapi.json").json()
+    ops = {(p, m): op for p, item in spec["paths"].items() for m, op in item.items()}
+    err = {"$ref": "#/components/schemas/ErrorBody"}
+    for (path, method), op in ops.items():
+        codes = op["responses"]
+        assert codes["500"]["content"]["application/json"]["schema"] == err, (path, method)
+        if "{" in path:
+            assert "404" in codes, (path, method)
+        if "requestBody" in op:
+            assert {"400", "413", "422"} <= set(codes), (path, method)
+        if "422" in codes:
+            assert codes["422"]["content"]["application/json"]["schema"] == err
+    assert {"429", "503"} <= set(ops[("/api/v1/plan", "post")]["responses"])
+    assert "409" in ops[("/api/v1/runs/{run_id}/cancel", "post")]["responses"]
+    schemas = spec["components"]["schemas"]
+    assert "HTTPValidationError" not in schemas
+    every = schemas["TraceOut"]["properties"]["every"]
+    assert {"type": "null"} in every["anyOf"]
+    assert schemas["PlanResponse"]["required"][-2:] == ["optimal", "bound"]
+    with srv.client() as c:  # 404 and 405 in the same shape; OPTIONS lists every method
+        r = c.get("/nothing-here")
+        assert r.status_code == 404 and r.json()["errors"][0]["reason"]
+        r = c.put("/runs")
+        assert r.status_code == 405 and r.json()["errors"]
+        assert r.headers["Allow"] == "GET, HEAD, OPTIONS, POST"
+        r = c.options("/runs/1")
+        assert r.status_code == 204 and r.headers["Allow"] == "DELETE, GET, HEAD, OPTIONS"
+
+
+def test_sigterm_stops_a_plan_in_progress(srv) -> None:
+    """Last: it stops the module's server. Before, a plan held the shutdown until it ended."""
+    got: dict = {}
+
+    def slow() -> None:
+        try:
+            got["r"] = httpx.post(f"{srv.url}/api/v1/plan", json=HARD, timeout=30)
+        except httpx.HTTPError as e:
+            got["r"] = e
+
+    t = threading.Thread(target=slow)
+    t.start()
+    t0 = time.monotonic()
+    while not _planners(srv):
+        assert time.monotonic() - t0 < 5
+        time.sleep(0.05)
+    planner = _planners(srv)[0]
+    srv.proc.send_signal(signal.SIGTERM)
+    srv.proc.wait(timeout=15)
+    assert time.monotonic() - t0 < 1.9  # before the plan's own 2 s limit
+    t.join()
+    import psutil
+
+    assert not psutil.pid_exists(planner) or psutil.Process(planner).status() == "zombie"
