@@ -45,6 +45,8 @@ def _codes(path: str, method: str, op: dict[str, Any]) -> list[str]:
         path.startswith("/api/v1/runs") or path.startswith("/api/v1/studies")
     ):
         codes += ["404", "409"]  # a continuation's source, a study's runs: unknown or busy
+    if path == "/api/v1/findings":
+        codes.append("404")  # the runs it compares, by id in the query
     if path == "/api/v1/plan":
         codes.append("429")
     return sorted(set(codes))

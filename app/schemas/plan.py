@@ -7,6 +7,8 @@ from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.schemas.types import Count
+
 # Strict at the edge: true is no count, "3" no number, Infinity no time (a 422 each)
 STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
@@ -22,8 +24,8 @@ class PlanEdge(BaseModel):
 
     model_config = STRICT
 
-    i: int = Field(..., ge=0)
-    j: int = Field(..., ge=0)
+    i: Count = Field(..., ge=0)
+    j: Count = Field(..., ge=0)
     time: float | None = Field(None, ge=0, description="T̂_ij [s].")
     energy: float | None = Field(None, ge=0, description="Ê_ij [SOC %].")
     time_lo: float | None = Field(None, ge=0)
@@ -55,7 +57,7 @@ class PlanRequest(BaseModel):
     nodes: list[PlanNode] = Field(..., min_length=2, description="Node kinds; one depot.")
     edges: list[PlanEdge] = Field(..., description="Every pair of nodes (undirected by default).")
     directed: bool = Field(False, description="Edges are directed: give both (i, j) and (j, i).")
-    fleet_size: int = Field(2, ge=1)
+    fleet_size: Count = Field(2, ge=1)
     time_limit: float = Field(..., gt=0, description="Daily time limit [s].")
     battery: float = Field(100.0, gt=0, description="Battery capacity [SOC %].")
     reserve: float = Field(0.0, ge=0, description="SOC kept at every node.")

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, PlainSerializer, WithJsonSchema
 
 from app.db.models import DB_INT_MAX
+from app.schemas.types import Count
 
 
 def _iso_utc(t: datetime) -> str:
@@ -39,13 +40,13 @@ class RunCreate(BaseModel):
         min_length=1,
         description="Named preset (GET /presets); default 'paper', or the source run's.",
     )
-    seed: int | None = Field(
+    seed: Count | None = Field(
         None, ge=0, le=DB_INT_MAX, description="Seed of the world and the daily α."
     )
-    days: int | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
+    days: Count | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
     p_e: float | None = Field(None, gt=0, lt=1, description="Confidence P_E of eq. (pe).")
     replan: Literal["never", "on_divergence"] | None = Field(None, description="Re-plan mode.")
-    continue_from: int | None = Field(
+    continue_from: Count | None = Field(
         None,
         ge=1,
         le=DB_INT_MAX,
@@ -63,7 +64,7 @@ class RunCreate(BaseModel):
 class RunExtend(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
-    days: int = Field(..., ge=1, description="Days to add after the run's last day.")
+    days: Count = Field(..., ge=1, description="Days to add after the run's last day.")
 
 
 class Progress(BaseModel):

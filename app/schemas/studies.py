@@ -22,7 +22,7 @@ class StudyCreate(BaseModel):
 
     preset: str = Field("paper", description="Named preset (GET /presets).")
     seeds: list[int] = Field(
-        ..., description="Worlds: a list of seeds or a string like '0-49' or '0-4,9'."
+        ..., min_length=1, description="Worlds: a list of seeds or a string like '0-49' or '0-4,9'."
     )
     p_e: list[float] = Field([0.5, 0.95], description="Confidences P_E of eq. (pe).")
     replan: list[ReplanMode] = Field(["never", "on_divergence"], description="Re-plan modes.")
