@@ -64,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         supervisor.start()
         app.state.plan_pool = plans = PlanPool(settings)
+        await run_in_threadpool(plans.start)
         plans.stop_on_signals()  # a SIGTERM stops the plans, not only new requests
         try:
             yield

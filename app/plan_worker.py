@@ -13,6 +13,7 @@ import logging
 import multiprocessing
 import resource
 import signal
+import sys
 import time
 from collections.abc import Awaitable, Callable
 from multiprocessing.connection import Connection
@@ -25,7 +26,6 @@ from app.settings import Settings
 
 log = logging.getLogger("hierctl.plan")
 _CTX = multiprocessing.get_context("forkserver")
-_CTX.set_forkserver_preload(["app.plan_compute"])
 POLL_S = 0.02  # how often a waiting request looks at its planner and its client
 RETRY_AFTER_S = 5
 
@@ -66,6 +66,19 @@ class PlanPool:
         self.settings = settings
         self.running: set[multiprocessing.process.BaseProcess] = set()
         self.stopping = False
+
+    def start(self) -> None:
+        """Start the forkserver now, not in the first plan's wall-clock time. It imports the
+        planner and the server's main module: each child re-runs that module (multiprocessing
+        does, for pickling), which costs ~1.5 s of imports (app.cli) unless they are there."""
+        from multiprocessing import forkserver
+
+        main = getattr(sys.modules["__main__"], "__spec__", None)
+        names = ["__main__", "app.plan_compute"]
+        if main is not None and not main.name.endswith("__main__"):
+            names.append(main.name)
+        _CTX.set_forkserver_preload(names)
+        forkserver.ensure_running()
 
     def stop_all(self) -> None:
         """Kill every planner (the server stops); their requests end with a 503."""

@@ -91,6 +91,27 @@ def test_the_router_budget_returns_the_best_plan_found(srv) -> None:
     assert out["plans"][0]["feasible"] and out["n_served"] >= 1
     full = compute(graph(5), {}, labels=20_000, seconds=1000)
     assert full["optimal"] is True
+    t0 = time.monotonic()
+    timed = compute(HARD, {}, labels=10**9, seconds=0.3)
+    assert timed["bound"] == "seconds" and timed["n_served"] >= 1
+    assert time.monotonic() - t0 < 3
+
+
+def test_a_plan_over_its_memory_limit_is_refused_without_touching_the_server() -> None:
+    """The planner process's address space is capped: the plan fails there, not here."""
+    import asyncio
+
+    from app.plan_worker import PlanFailed, PlanPool
+    from app.settings import Settings
+
+    pool = PlanPool(Settings(plan_memory_mb=256, plan_work_labels=10**9, plan_work_s=1000))
+
+    async def connected() -> bool:
+        return False
+
+    with pytest.raises(PlanFailed, match=r"256 MiB|out of memory"):
+        asyncio.run(pool.run(HARD, {}, connected))
+    assert not pool.running
 
 
 def test_a_plan_past_its_wall_clock_limit_is_a_503_and_the_server_stays_responsive(srv) -> None:
