@@ -14,7 +14,9 @@ import multiprocessing
 import resource
 import signal
 import sys
+import threading
 import time
+import warnings
 from collections.abc import Awaitable, Callable
 from multiprocessing.connection import Connection
 from typing import Any
@@ -26,6 +28,11 @@ from app.settings import Settings
 
 log = logging.getLogger("hierctl.plan")
 _CTX = multiprocessing.get_context("forkserver")
+# A planner process re-runs the server's main module (multiprocessing does, see start()) with
+# its imports preloaded: runpy's warning that such a module is already imported is moot there
+warnings.filterwarnings(
+    "ignore", r"'[\w.]+' found in sys\.modules after import", RuntimeWarning, "runpy"
+)
 POLL_S = 0.02  # how often a waiting request looks at its planner and its client
 RETRY_AFTER_S = 5
 
@@ -74,7 +81,7 @@ class PlanPool:
         from multiprocessing import forkserver
 
         main = getattr(sys.modules["__main__"], "__spec__", None)
-        names = ["__main__", "app.plan_compute"]
+        names = ["__main__", "app.plan_worker", "app.plan_compute"]
         if main is not None and not main.name.endswith("__main__"):
             names.append(main.name)
         _CTX.set_forkserver_preload(names)
@@ -89,7 +96,11 @@ class PlanPool:
 
     def stop_on_signals(self) -> None:
         """On SIGTERM/SIGINT kill the planners first, then do what was installed (uvicorn's
-        graceful shutdown, which would otherwise wait for each plan to end)."""
+        graceful shutdown, which would otherwise wait for each plan to end). Only from the
+        main thread, where uvicorn runs (signals cannot be set from another, e.g. a
+        TestClient's); elsewhere the lifespan's end stops them."""
+        if threading.current_thread() is not threading.main_thread():
+            return
         for sig in (signal.SIGTERM, signal.SIGINT):
             prev = signal.getsignal(sig)
             if not callable(prev):
