@@ -10,7 +10,12 @@ import pytest
 from planners.instances import random_instance
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_route
-from planners.routing import distribute_charge, route_group, unservable_customers
+from planners.routing import (
+    distribute_charge,
+    route_group,
+    unservable_customers,
+    work_budget,
+)
 
 
 def _brute_force(problem: ProblemData, customers: list[int]) -> tuple[int, float]:
@@ -105,3 +110,24 @@ def test_replan_from_mid_route_and_infeasible_start() -> None:
     assert not stuck.feasible and stuck.nodes == (1, 0)
     with pytest.raises(ValueError, match="not a customer"):
         route_group(p, [4])
+
+
+def test_a_work_budget_stops_the_search_with_a_feasible_best_route() -> None:
+    """Within its budget the search is the exact one; past it, the best route it reached,
+    feasible, marked inexact, and the budget says which bound it hit."""
+    problem, _ = random_instance(3, n_customers=9, n_chargers=1, fleet_size=1, time_limit=400.0)
+    exact = route_group(problem, problem.customers)
+    assert exact.exact
+    with work_budget(labels=exact.work) as ample:
+        same = route_group(problem, problem.customers)
+    assert ample.reached is None and same == exact and same.exact
+    with work_budget(labels=exact.work // 20) as tight:
+        cut = route_group(problem, problem.customers)
+    assert tight.reached == "labels" and not cut.exact
+    assert cut.feasible and 1 <= len(cut.served) < len(exact.served)
+    ev = evaluate_route(problem, cut.nodes, cut.charge_times)
+    assert ev.feasible and ev.end_time == pytest.approx(cut.tour_time)
+    with work_budget(seconds=0.0) as late:
+        cut = route_group(problem, problem.customers)
+    assert late.reached == "seconds" and not cut.exact and cut.feasible
+    assert route_group(problem, problem.customers).exact  # outside the context: no budget
