@@ -23,7 +23,8 @@ def _iso_utc(t: datetime) -> str:
 UTCTimestamp = Annotated[
     AwareDatetime,
     PlainSerializer(_iso_utc, return_type=str, when_used="json"),
-    WithJsonSchema({"type": "string", "format": "date-time"}),
+    # time-zone aware on the wire: always with its offset, which the pattern says
+    WithJsonSchema({"type": "string", "format": "date-time", "pattern": r"(Z|[+-]\d{2}:\d{2})$"}),
 ]
 
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]

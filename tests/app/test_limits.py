@@ -141,9 +141,11 @@ def test_a_plan_past_its_wall_clock_limit_is_a_503_and_the_server_stays_responsi
 
 
 def test_a_client_that_goes_away_stops_its_plan(srv) -> None:
+    t0 = time.monotonic()
     with pytest.raises(httpx.ReadTimeout), srv.client() as c:
-        c.post("/plan", json=HARD, timeout=0.7)
-    _wait_no_planners(srv, timeout=1.5)  # killed at the disconnect, not at the 2 s limit
+        c.post("/plan", json=HARD, timeout=0.5)
+    _wait_no_planners(srv, timeout=0.9)
+    assert time.monotonic() - t0 < 1.8  # killed at the disconnect, not at the 2 s limit
     with srv.client() as c:
         assert c.post("/plan", json=graph(3)).status_code == 200  # the slot is free
 
@@ -243,6 +245,8 @@ def test_the_openapi_document_describes_every_error(srv) -> None:
     every = schemas["TraceOut"]["properties"]["every"]
     assert {"type": "null"} in every["anyOf"]
     assert schemas["PlanResponse"]["required"][-2:] == ["optimal", "bound"]
+    created = schemas["RunOut"]["properties"]["created_at"]
+    assert created["format"] == "date-time" and created["pattern"].startswith("(Z|")
     with srv.client() as c:  # 404 and 405 in the same shape; OPTIONS lists every method
         r = c.get("/nothing-here")
         assert r.status_code == 404 and r.json()["errors"][0]["reason"]
@@ -251,6 +255,25 @@ def test_the_openapi_document_describes_every_error(srv) -> None:
         assert r.headers["Allow"] == "GET, HEAD, OPTIONS, POST"
         r = c.options("/runs/1")
         assert r.status_code == 204 and r.headers["Allow"] == "DELETE, GET, HEAD, OPTIONS"
+
+
+def test_an_unexpected_error_is_a_500_in_the_error_shape_without_its_traceback() -> None:
+    """The app's own handler, in-process: a route that fails gets the documented body."""
+    from starlette.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    app = create_app(Settings(startup_tasks=False))
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise RuntimeError("secret at /srv/hierctl/app/x.py")
+
+    r = TestClient(app, raise_server_exceptions=False).get("/boom")
+    assert r.status_code == 500
+    assert r.json()["errors"][0]["reason"].startswith("internal error")
+    assert "/srv" not in r.text and "Traceback" not in r.text
 
 
 def test_sigterm_stops_a_plan_in_progress(srv) -> None:

@@ -24,7 +24,7 @@ from starlette.concurrency import run_in_threadpool
 from app import runs as ops
 from app.api.deps import PathInt, get_settings
 from app.db.models import DB_INT_MAX, EventRow, RunRow
-from app.errors import InvalidInput
+from app.errors import InvalidInput, public_reason
 from app.lifecycle import ACTIVE
 from app.settings import Settings
 
@@ -36,6 +36,8 @@ HEARTBEAT_S = 15.0
 def _format(e: EventRow) -> str:
     data = {"id": e.id, "kind": e.kind, "day": e.day, "created_at": e.created_at.isoformat()}
     data.update(e.data)
+    if "error" in data:  # a failure's reason as the run serves it: no traceback, no paths
+        data["error"] = public_reason(data["error"])
     return f"id: {e.id}\nevent: {e.kind}\ndata: {json.dumps(data)}\n\n"
 
 
