@@ -26,7 +26,9 @@ REASONS = {
     "503": "The database (or the planner) is unavailable or hit a limit; retry later.",
 }
 RETRY_AFTER = {"Retry-After": {"description": "Seconds to wait.", "schema": {"type": "integer"}}}
-CONFLICTS = ("cancel", "extend", "resume", "delete", "create")
+# Links from a created resource to what takes its id (clients and Schemathesis's stateful
+# phase follow them); not to an event stream, which follows a run until it ends
+CREATED = {"/api/v1/runs": "run_id", "/api/v1/studies": "study_id"}
 
 
 def _codes(path: str, method: str, op: dict[str, Any]) -> list[str]:
@@ -78,7 +80,26 @@ def install(app: FastAPI) -> None:
                     if code in ("429", "503"):
                         entry["headers"] = RETRY_AFTER
                     responses[code] = entry
+        _link(spec)
         app.openapi_schema = spec
         return spec
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _link(spec: dict[str, Any]) -> None:
+    paths = spec.get("paths", {})
+    for base, name in CREATED.items():
+        targets = {
+            f"{method}{path.removeprefix(f'{base}/{{{name}}}').replace('/', '_')}": {
+                "operationId": op["operationId"],
+                "parameters": {name: "$response.body#/id"},
+            }
+            for path, item in paths.items()
+            if path.startswith(f"{base}/{{{name}}}") and not path.endswith("/events")
+            for method, op in item.items()
+            if [p["name"] for p in op.get("parameters", []) if p["in"] == "path"] == [name]
+        }
+        for code, response in paths[base]["post"]["responses"].items():
+            if code.startswith("2"):
+                response["links"] = targets

@@ -34,7 +34,12 @@ class RunCreate(BaseModel):
     """A new run: a preset, top-level choices, and ``config`` for any other override."""
 
     # strict: "days": true is no count (it was read as 1); "" no preset name (it was the default)
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+    model_config = ConfigDict(
+        extra="forbid",
+        strict=True,
+        allow_inf_nan=False,
+        json_schema_extra={"examples": [{"preset": "small", "seed": 1, "days": 1}]},
+    )
 
     preset: str | None = Field(
         None,

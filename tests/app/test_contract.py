@@ -41,6 +41,7 @@ def test_the_server_keeps_its_published_contract(tmp_path) -> None:
     finally:
         srv.stop()
     report = out.stdout[-6000:] + out.stderr[-2000:]
+    (tmp_path / "schemathesis.out").write_text(out.stdout)
     assert out.returncode == 0, report
     assert "failures" not in out.stdout.split("SUMMARY")[-1].lower() or " 0 failures" in report
     print(f"schemathesis: {time.monotonic() - t0:.0f} s")
