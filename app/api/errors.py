@@ -21,7 +21,7 @@ from starlette.exceptions import HTTPException
 from starlette.routing import Match
 
 from app.db.session import db_reason
-from app.errors import ApiError
+from app.errors import ApiError, public_reason
 
 RETRY_AFTER_S = 5  # what a 503 asks the client to wait: a busy timeout has already passed
 log = logging.getLogger("hierctl.api")
@@ -104,7 +104,7 @@ def install(app: FastAPI) -> None:
     async def _database_unavailable(_: Request, exc: OperationalError) -> JSONResponse:
         # e.g. SQLite locked by another process beyond the busy timeout: the request's
         # transaction was rolled back, nothing is half-written; the client may retry
-        reason = f"the database is unavailable ({db_reason(exc)}); retry later"
+        reason = f"the database is unavailable ({public_reason(db_reason(exc))}); retry later"
         return JSONResponse(
             {"detail": reason, "errors": [{"field": None, "reason": reason}]},
             status_code=503,
