@@ -40,8 +40,10 @@ returns exactly the route of the search without sharing.
 Budget. The search is exponential in the group's size. Inside :func:`work_budget` a call
 stops after the set at which its labels (counted as ``Route.work`` counts them, shared or
 not, so the cut does not depend on what earlier calls left in the lattice) exceed the
-budget's ``labels``, or the budget's deadline has passed; it returns the best route among
-the sets it reached (``Route.exact`` False) and the budget records which bound it reached.
+budget's ``labels``, or the budget's deadline has passed; it goes on as a beam (from the
+sets it reached, the BEAM_WIDTH of least tour time so far per layer, built from the beam
+alone) and returns the best route of both (``Route.exact`` False); the budget records which
+bound it reached.
 Without a budget, or within it, the search and its route are unchanged.
 """
 
@@ -227,6 +229,7 @@ _LATTICES: list[tuple[weakref.ref[ProblemData], tuple[int, float, float], _Latti
 _LATTICES_KEPT = 2
 _LATTICE_MAX_SETS = 20_000  # ~10x a plan's; a problem planned again and again starts afresh
 _MISSING = object()
+BEAM_WIDTH = 16  # sets per layer of the search past its work budget (see route_group)
 
 
 _LATTICES_LOCK = threading.Lock()  # the service may plan from several threads at once
@@ -352,13 +355,14 @@ def route_group(
                 bucket.append([t2, e2, h2, w, lab, True, ft, te])
         return first, bucket
 
-    def build(mask: int, layer: set[int]) -> _Served | None:
+    def build(mask: int, layer: set[int], of: _Lattice | None = None) -> _Served | None:
         """Served set ``mask`` from its predecessors (the sets one customer smaller, all
-        in ``layer``), or None if none of their labels reaches it."""
+        in ``layer``, looked up in ``of`` first, then in the lattice), or None if none of
+        their labels reaches it."""
         srcs = []
         for b, w in bits:
             if mask & b and (mask ^ b) in layer:
-                src = sets[mask ^ b]
+                src = (of or {}).get(mask ^ b) or sets[mask ^ b]
                 first, bucket = fill(src, w)
                 if bucket:
                     srcs.append((src.key, first, rank[w], w, bucket))
@@ -408,12 +412,38 @@ def route_group(
         if not nxt:
             break
         layers.append(nxt)
+    # Past the budget: a beam, layer by layer from the sets reached, of the BEAM_WIDTH sets
+    # with the least tour time so far; built from the beam alone (not complete, so kept out
+    # of the shared lattice), they only add candidates for the best route below.
+    beam: _Lattice = {}
+    if cut:
+
+        def slack(m: int) -> tuple[float, int]:
+            x = beam.get(m) or sets[m]
+            return min(lab[6] for lab in x.labels), m  # type: ignore[union-attr]
+
+        front = sorted(layers[-1], key=slack)[:BEAM_WIDTH]
+        while len(layers) <= n:
+            here, nxt = set(front), []
+            for m in dict.fromkeys([m | b for m in front for b, _ in bits if not m & b]):
+                entry = sets.get(m, _MISSING)
+                if entry is _MISSING:
+                    entry = build(m, here, beam)
+                    if entry is not None:
+                        beam[m] = entry
+                if entry is not None:
+                    nxt.append(m)
+                    work += len(entry.labels)
+            if not nxt:
+                break
+            front = sorted(nxt, key=slack)[:BEAM_WIDTH]
+            layers.append(front)
     # Best: the deepest layer that can close the tour; in it, the first best label in
     # visiting order (a later one must beat it by more than EPS).
     best: list | None = None
     for layer in reversed(layers):
         closing = sorted(
-            (x for x in map(sets.__getitem__, layer) if x is not None and x.home),
+            (x for x in (beam.get(m) or sets[m] for m in layer) if x is not None and x.home),
             key=lambda x: x.key,
         )
         if closing:

@@ -113,8 +113,9 @@ def test_replan_from_mid_route_and_infeasible_start() -> None:
 
 
 def test_a_work_budget_stops_the_search_with_a_feasible_best_route() -> None:
-    """Within its budget the search is the exact one; past it, the best route it reached,
-    feasible, marked inexact, and the budget says which bound it hit."""
+    """Within its budget the search is the exact one; past it, the best route it reached
+    (then by the beam), feasible, no better than the optimum, marked inexact, and the budget
+    says which bound it hit."""
     problem, _ = random_instance(3, n_customers=9, n_chargers=1, fleet_size=1, time_limit=400.0)
     exact = route_group(problem, problem.customers)
     assert exact.exact
@@ -124,10 +125,29 @@ def test_a_work_budget_stops_the_search_with_a_feasible_best_route() -> None:
     with work_budget(labels=exact.work // 20) as tight:
         cut = route_group(problem, problem.customers)
     assert tight.reached == "labels" and not cut.exact
-    assert cut.feasible and 1 <= len(cut.served) < len(exact.served)
+    assert cut.feasible and 1 <= len(cut.served) <= len(exact.served)
+    # the exact optimum is at least as good (lexicographically: served, then tour time)
+    assert (len(cut.served), -cut.tour_time) <= (len(exact.served), -exact.tour_time + 1e-9)
     ev = evaluate_route(problem, cut.nodes, cut.charge_times)
     assert ev.feasible and ev.end_time == pytest.approx(cut.tour_time)
     with work_budget(seconds=0.0) as late:
         cut = route_group(problem, problem.customers)
     assert late.reached == "seconds" and not cut.exact and cut.feasible
     assert route_group(problem, problem.customers).exact  # outside the context: no budget
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_routes_cut_at_any_budget_are_feasible(seed: int) -> None:
+    problem, _ = random_instance(
+        seed, n_customers=7, n_chargers=1, fleet_size=1, time_limit=120.0, reserve_soc=20.0
+    )
+    exact = route_group(problem, problem.customers)
+    for labels in (1, 30, 300, exact.work - 1):
+        with work_budget(labels=labels):
+            cut = route_group(problem, problem.customers)
+        assert cut.exact == (labels >= exact.work)
+        if cut.feasible:
+            ev = evaluate_route(problem, cut.nodes, cut.charge_times)
+            assert ev.feasible and ev.end_time == pytest.approx(cut.tour_time)
+        best = (len(exact.served), -exact.tour_time + 1e-9)
+        assert (len(cut.served), -cut.tour_time) <= best
