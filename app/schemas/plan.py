@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.schemas.types import Count
+
+# Strict at the edge: true is no count, "3" no number, Infinity no time (a 422 each)
+STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
 
 class PlanNode(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     kind: Literal["depot", "customer", "charger"]
 
@@ -16,10 +22,10 @@ class PlanNode(BaseModel):
 class PlanEdge(BaseModel):
     """Weights of edge (i, j): T̂ and Ê directly, or bounds (the upper ones are planned with)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
-    i: int = Field(..., ge=0)
-    j: int = Field(..., ge=0)
+    i: Count = Field(..., ge=0)
+    j: Count = Field(..., ge=0)
     time: float | None = Field(None, ge=0, description="T̂_ij [s].")
     energy: float | None = Field(None, ge=0, description="Ê_ij [SOC %].")
     time_lo: float | None = Field(None, ge=0)
@@ -46,12 +52,12 @@ class PlanEdge(BaseModel):
 
 
 class PlanRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     nodes: list[PlanNode] = Field(..., min_length=2, description="Node kinds; one depot.")
     edges: list[PlanEdge] = Field(..., description="Every pair of nodes (undirected by default).")
     directed: bool = Field(False, description="Edges are directed: give both (i, j) and (j, i).")
-    fleet_size: int = Field(2, ge=1)
+    fleet_size: Count = Field(2, ge=1)
     time_limit: float = Field(..., gt=0, description="Daily time limit [s].")
     battery: float = Field(100.0, gt=0, description="Battery capacity [SOC %].")
     reserve: float = Field(0.0, ge=0, description="SOC kept at every node.")
@@ -59,6 +65,10 @@ class PlanRequest(BaseModel):
     settings: dict[str, Any] = Field(
         default_factory=dict, description="Overrides of the Level 1 settings (DM1's knobs)."
     )
+
+    def settings_json(self) -> str:
+        """The settings overrides as JSON: validated in strict JSON mode at the edge."""
+        return json.dumps(self.settings)
 
 
 class PlanStop(BaseModel):
@@ -86,3 +96,11 @@ class PlanResponse(BaseModel):
     n_served: int
     total_time: float
     solve_s: float
+    optimal: bool = Field(
+        description="Every route is the exact optimum of its vehicle's group: no route search "
+        "stopped at the server's work budget (DM1's clustering is a heuristic either way)."
+    )
+    bound: Literal["labels", "seconds"] | None = Field(
+        description="The work bound a route search stopped at (plan_work_labels per search, "
+        "plan_work_s per plan); null when optimal."
+    )

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, PlainSerializer, WithJsonSchema
 
 from app.db.models import DB_INT_MAX
+from app.schemas.types import Count
 
 
 def _iso_utc(t: datetime) -> str:
@@ -22,7 +23,8 @@ def _iso_utc(t: datetime) -> str:
 UTCTimestamp = Annotated[
     AwareDatetime,
     PlainSerializer(_iso_utc, return_type=str, when_used="json"),
-    WithJsonSchema({"type": "string", "format": "date-time"}),
+    # time-zone aware on the wire: always with its offset, which the pattern says
+    WithJsonSchema({"type": "string", "format": "date-time", "pattern": r"(Z|[+-]\d{2}:\d{2})$"}),
 ]
 
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
@@ -31,18 +33,26 @@ RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "in
 class RunCreate(BaseModel):
     """A new run: a preset, top-level choices, and ``config`` for any other override."""
 
-    model_config = ConfigDict(extra="forbid")
+    # strict: "days": true is no count (it was read as 1); "" no preset name (it was the default)
+    model_config = ConfigDict(
+        extra="forbid",
+        strict=True,
+        allow_inf_nan=False,
+        json_schema_extra={"examples": [{"preset": "small", "seed": 1, "days": 1}]},
+    )
 
     preset: str | None = Field(
-        None, description="Named preset (GET /presets); default 'paper', or the source run's."
+        None,
+        min_length=1,
+        description="Named preset (GET /presets); default 'paper', or the source run's.",
     )
-    seed: int | None = Field(
+    seed: Count | None = Field(
         None, ge=0, le=DB_INT_MAX, description="Seed of the world and the daily α."
     )
-    days: int | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
+    days: Count | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
     p_e: float | None = Field(None, gt=0, lt=1, description="Confidence P_E of eq. (pe).")
     replan: Literal["never", "on_divergence"] | None = Field(None, description="Re-plan mode.")
-    continue_from: int | None = Field(
+    continue_from: Count | None = Field(
         None,
         ge=1,
         le=DB_INT_MAX,
@@ -58,9 +68,9 @@ class RunCreate(BaseModel):
 
 
 class RunExtend(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
-    days: int = Field(..., ge=1, description="Days to add after the run's last day.")
+    days: Count = Field(..., ge=1, description="Days to add after the run's last day.")
 
 
 class Progress(BaseModel):
