@@ -101,6 +101,8 @@ def world_key(cfg: RunConfig) -> str:
     world = cfg.world.model_dump(mode="json")
     if not world["resample_unreachable"]:  # as before the option: stored keys stay valid
         del world["resample_unreachable"], world["resample_attempts"]
+    if world["layout"] is None:  # as before layouts: stored keys stay valid
+        del world["layout"]
     blob = json.dumps({"world": world, "seed": cfg.seed}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from planners.charging import ChargingRule
 from planners.problem import ProblemData
 from planners.reach import unservable_customers
+from sim.layout import Layout
 
 
 class NodeKind(StrEnum):
@@ -125,6 +126,13 @@ class WorldConfig(BaseModel):
         "seed that needs more is an error. Ignored otherwise.",
     )
 
+    layout: Layout | None = Field(
+        None,
+        description="Explicit nodes (and optional per-edge α ranges and speed limits) instead "
+        "of the uniform draw: a world file (sim.worlds, docs/world.md). n_customers and "
+        "n_chargers must then match it; grid_size and depot_at_center are not used.",
+    )
+
     @model_validator(mode="after")
     def _check_ranges(self) -> Self:
         if self.alpha_min >= self.alpha_max:
@@ -135,7 +143,33 @@ class WorldConfig(BaseModel):
             raise ValueError(f"v_min ({self.v_min}) must be below v_max ({self.v_max})")
         if self.reserve >= self.battery:
             raise ValueError(f"reserve ({self.reserve}) must be below battery ({self.battery})")
+        if self.layout is not None:
+            self._check_layout(self.layout)
         return self
+
+    def _check_layout(self, layout: Layout) -> None:
+        for kind, field, n in (
+            ("customer", "n_customers", self.n_customers),
+            ("charger", "n_chargers", self.n_chargers),
+        ):
+            if layout.count(kind) != n:
+                raise ValueError(f"{field} ({n}) must match the layout's {layout.count(kind)}")
+        if self.resample_unreachable:
+            raise ValueError("resample_unreachable redraws positions: not with a layout")
+        # the priors (prior_bounds) and SA0 assume every edge within the world's ranges
+        for k, e in enumerate(layout.edges):
+            if e.alpha_min is not None and not (
+                self.alpha_min <= e.alpha_min and e.alpha_max <= self.alpha_max  # type: ignore[operator]
+            ):
+                raise ValueError(
+                    f"layout.edges.{k}: alpha range [{e.alpha_min}, {e.alpha_max}] must lie "
+                    f"within the world's [{self.alpha_min}, {self.alpha_max}]"
+                )
+            if e.v_max is not None and not self.v_min <= e.v_max <= self.v_max:
+                raise ValueError(
+                    f"layout.edges.{k}: v_max {e.v_max} must lie within the world's "
+                    f"[{self.v_min}, {self.v_max}]"
+                )
 
     @classmethod
     def from_file(cls, path: str | Path) -> WorldConfig:
@@ -251,12 +285,20 @@ def generate_world(config: WorldConfig, seed: int) -> World:
 
 
 def _draw_world(config: WorldConfig, seed: int, draw: int) -> World:
-    """One draw of the layout: draw 0 from the stream [seed, 0], draw k from [seed, 0, k]."""
+    """One draw of the layout: draw 0 from the stream [seed, 0], draw k from [seed, 0, k].
+
+    With an explicit ``config.layout`` the positions are the layout's (none drawn) and the
+    edge parameters are drawn from the same stream in the same order, then the layout's
+    per-edge values replace the drawn ones.
+    """
     rng = np.random.default_rng([seed, 0] if draw == 0 else [seed, 0, draw])
     n = 1 + config.n_customers + config.n_chargers
-    positions = rng.uniform(0.0, config.grid_size, size=(n, 2))
-    if config.depot_at_center:
-        positions[0] = config.grid_size / 2
+    if config.layout is None:
+        positions = rng.uniform(0.0, config.grid_size, size=(n, 2))
+        if config.depot_at_center:
+            positions[0] = config.grid_size / 2
+    else:
+        positions = np.array([[p.x, p.y] for p in config.layout.ordered()], dtype=float)
     kinds = (
         (NodeKind.DEPOT,)
         + (NodeKind.CUSTOMER,) * config.n_customers
@@ -266,10 +308,26 @@ def _draw_world(config: WorldConfig, seed: int, draw: int) -> World:
     pair = np.sort(rng.uniform(config.alpha_min, config.alpha_max, size=(2, n, n)), axis=0)
     alpha_lo, alpha_hi = (_symmetric(m) for m in pair)
     v_limit = _symmetric(rng.uniform(config.v_min, config.v_max, size=(n, n)))
+    if config.layout is not None:
+        _apply_edges(config.layout, alpha_lo, alpha_hi, v_limit)
     for m in (alpha_lo, alpha_hi, v_limit):
         m.setflags(write=False)
     positions.setflags(write=False)
     return World(config, seed, positions, kinds, alpha_lo, alpha_hi, v_limit, draw)
+
+
+def _apply_edges(
+    layout: Layout, alpha_lo: np.ndarray, alpha_hi: np.ndarray, v_limit: np.ndarray
+) -> None:
+    """The layout's per-edge α ranges and speed limits, both directions (R_ij = R_ji)."""
+    index = layout.index()
+    for e in layout.edges:
+        i, j = index[str(e.i)], index[str(e.j)]
+        if e.alpha_min is not None:
+            alpha_lo[i, j] = alpha_lo[j, i] = e.alpha_min
+            alpha_hi[i, j] = alpha_hi[j, i] = e.alpha_max
+        if e.v_max is not None:
+            v_limit[i, j] = v_limit[j, i] = e.v_max
 
 
 def _symmetric(m: np.ndarray) -> np.ndarray:

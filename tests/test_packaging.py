@@ -1,5 +1,6 @@
 """The package as pip installs it (a wheel, not the editable checkout) holds what it reads at
-run time: the dashboard's page and the migrations. The Docker image installs it this way."""
+run time: the dashboard's page, the migrations and the presets' world files. The Docker image
+installs it this way."""
 
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ page = TestClient(create_app(Settings(startup_tasks=False))).get("/")
 assert page.status_code == 200 and "<html" in page.text.lower(), page.status_code
 js = TestClient(create_app(Settings(startup_tasks=False))).get("/dashboard/static/dashboard.js")
 assert js.status_code == 200, js.status_code
+from sim.presets import preset
+assert preset("rover").world.layout is not None and preset("delivery").world.n_vehicles == 4
 url = f"sqlite:///{sys.argv[2]}"
 upgrade(url)
 print("ok", current(url))

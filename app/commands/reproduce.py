@@ -13,7 +13,13 @@ from app.batch import run_on_dask
 from app.cluster import SchedulerUnreachable
 from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
-from app.commands.run import build_config, day_table, run_with_progress, write_outputs
+from app.commands.run import (
+    WORLD_OPTION,
+    build_config,
+    day_table,
+    run_with_progress,
+    write_outputs,
+)
 from app.seeds import parse_seeds as seeds_of
 from sim.config import RunConfig
 from sim.findings import CHECKS, MARKS, RunOutline, paper_findings
@@ -132,6 +138,7 @@ def reproduce(
     config: Annotated[
         Path | None, typer.Option("--config", help="JSON/TOML file overriding the preset.")
     ] = None,
+    world: Annotated[Path | None, WORLD_OPTION] = None,
     on_divergence: Annotated[
         bool,
         typer.Option(
@@ -151,7 +158,7 @@ def reproduce(
     def cfg_of(label: str, s: int | None, **extra: object) -> RunConfig:
         pe, replan, _ = RUNS[label]
         options = {"p_e": pe, "seed": s, "days": days, "replan": replan, **extra}
-        return build_config(preset_name, config, options)
+        return build_config(preset_name, config, options, world)
 
     if seeds is not None:
         cfgs = {

@@ -16,18 +16,23 @@ from app.commands.progress import progress
 from sim.config import RunConfig, validation_message
 from sim.presets import preset
 from sim.results import DayResult, RunResult, save_json, to_dict
+from sim.worlds import WorldFileError, read_world
 
 
 def build_config(
     preset_name: str,
     config_file: Path | None,
     overrides: dict[str, Any],
+    world_file: Path | None = None,
 ) -> RunConfig:
-    """Preset, then the config file, then the command-line options; errors as BadParameter."""
+    """Preset, the world file, the config file, the command-line options; errors as
+    BadParameter."""
     try:
         cfg = preset(preset_name)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+    if world_file is not None:
+        cfg = with_world_file(cfg, world_file)
     if config_file is not None:
         cfg = _from_file(config_file, cfg)
     try:
@@ -36,6 +41,20 @@ def build_config(
         raise typer.BadParameter(validation_message(e)) from None
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
+
+
+def with_world_file(cfg: RunConfig, path: Path) -> RunConfig:
+    """``cfg`` on the world of ``path`` (world file, .evrp or E-VRPTW); warnings to stderr."""
+    try:
+        source = read_world(path)
+        cfg = cfg.with_overrides(world=source.config)
+    except WorldFileError as e:
+        raise bad("--world", str(e)) from None
+    except ValidationError as e:
+        raise bad("--world", f"{path}: {validation_message(e)}") from None
+    for warning in source.warnings:
+        typer.echo(f"{path}: {warning}", err=True)
+    return cfg
 
 
 def _from_file(path: Path, base: RunConfig) -> RunConfig:
@@ -60,6 +79,13 @@ def _from_file(path: Path, base: RunConfig) -> RunConfig:
     except ValueError as e:  # RunConfig.from_file's own messages start with the path
         msg = str(e) if str(e).startswith(str(path)) else f"{path}: {e}"
     raise bad("--config", msg)
+
+
+WORLD_OPTION = typer.Option(
+    "--world",
+    help="World file (TOML/JSON), CEC-12 .evrp or E-VRPTW instance: its nodes and parameters "
+    "replace the preset's world; --config and the options still apply (docs/world.md).",
+)
 
 
 def run_with_progress(cfg: RunConfig, label: str = "days") -> RunResult:
@@ -122,6 +148,7 @@ def run(
     config: Annotated[
         Path | None, typer.Option("--config", help="JSON/TOML file overriding the preset.")
     ] = None,
+    world: Annotated[Path | None, WORLD_OPTION] = None,
     days: Annotated[int | None, typer.Option(help="Days to simulate.")] = None,
     pe: Annotated[float | None, typer.Option("--pe", help="Confidence P_E of eq. (pe).")] = None,
     seed: Annotated[int | None, typer.Option(help="Seed of the world and daily α.")] = None,
@@ -151,6 +178,7 @@ def run(
         preset_name,
         config,
         {"days": days, "p_e": pe, "seed": seed, "replan": replan, "focus_edge": fe},
+        world,
     )
     output_dir(out)  # before simulating: a bad --out must not cost the run
     w = cfg.world
@@ -160,7 +188,9 @@ def run(
 
     typer.echo(
         f"{count(w.n_customers, 'customer')}, {count(w.n_chargers, 'charger')}, "
-        f"{count(w.n_vehicles, 'vehicle')} on a {w.grid_size:g} m grid, time limit "
+        f"{count(w.n_vehicles, 'vehicle')} "
+        + (f"on a {w.grid_size:g} m grid" if w.layout is None else "on the world file's layout")
+        + ", time limit "
         f"{w.time_limit:g} s; P_E {cfg.p_e:g}, seed {cfg.seed}, re-plan {cfg.replan}, "
         f"{count(cfg.days, 'day')}"
     )
