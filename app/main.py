@@ -30,6 +30,7 @@ from app.api.routes import (
     studies,
     traces,
     world,
+    worlds,
 )
 from app.cluster import connect
 from app.db.migrate import upgrade
@@ -88,7 +89,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     errors.install(app)
-    for r in (runs, world, days, traces, edges, events, plan, presets, findings, studies):
+    routers = (runs, world, worlds, days, traces, edges, events, plan, presets, findings, studies)
+    for r in routers:
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
 

@@ -136,9 +136,29 @@ def _world_row(session: Session, cfg: RunConfig) -> WorldRow:
     return row
 
 
+def _stored_world(session: Session, req: RunCreate) -> WorldRow:
+    """The world of ``req.world_id``: it replaces a preset's world, so no preset or world
+    overrides beside it (a changed world is another world: upload it)."""
+    if req.preset is not None:
+        raise InvalidInput("give a preset or a world_id, not both", "preset")
+    if "world" in req.config:
+        raise InvalidInput(
+            f"the world is world {req.world_id}'s; upload a changed world instead", "config.world"
+        )
+    stored = session.get(WorldRow, req.world_id)
+    if stored is None:
+        raise InvalidInput(f"no world {req.world_id} (GET /worlds lists them)", "world_id")
+    return stored
+
+
 def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
     """Validate the request, store the run as ``queued`` (and the inherited history)."""
     source: RunRow | None = None
+    stored: WorldRow | None = None
+    if req.continue_from is not None and req.world_id is not None:
+        raise InvalidInput(
+            "a continuation runs on its source's world; leave world_id out", "world_id"
+        )
     if req.continue_from is not None:
         source = session.get(RunRow, req.continue_from)
         if source is None:
@@ -156,6 +176,12 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
             )
         base = RunConfig.model_validate(source.config)
         name = source.preset
+    elif req.world_id is not None:
+        stored = _stored_world(session, req)
+        base = load_preset("paper").with_overrides(
+            world=stored.config, **({} if stored.seed is None else {"seed": stored.seed})
+        )
+        name = f"world:{stored.id}"
     else:
         name = req.preset or "paper"
         try:
@@ -170,8 +196,13 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
             f"run {source.id} is on another world: keep its seed ({base.seed}) and world config",
             "continue_from",
         )
+    if stored is not None and stored.seed is not None and cfg.seed != stored.seed:
+        raise InvalidInput(
+            f"world {stored.id} was generated with seed {stored.seed}; leave seed out", "seed"
+        )
     _check_caps(cfg, settings)
-    world = _world_row(session, cfg)
+    # a continuation stays on its source's world, a run on a stored world on that one
+    world = source.world if source is not None else stored or _world_row(session, cfg)
     first = 1 if source is None else source.first_day + source.days_done
     run = RunRow(
         world_id=world.id,

@@ -83,19 +83,27 @@ class Base(DeclarativeBase):
 
 
 class WorldRow(Base):
-    """A generated world: its config and seed (the world is regenerated from them)."""
+    """A world: generated (its config and seed; regenerated from them) or uploaded (a world
+    file or instance, ``seed`` NULL: each run draws the edges the file leaves out with its
+    own seed). Migration 0006 added the uploaded kind."""
 
     __tablename__ = "worlds"
     __table_args__ = (UniqueConstraint("key", name="uq_worlds_key"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    key: Mapped[str] = mapped_column(String(64))  # sha256 of (config, seed)
-    seed: Mapped[int] = mapped_column(BigInt)
-    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    key: Mapped[str] = mapped_column(String(64))  # sha256 of (config, seed) or of the upload
+    seed: Mapped[int | None] = mapped_column(BigInt, nullable=True)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)  # the WorldConfig (with its layout)
     n_nodes: Mapped[int] = mapped_column(BigInt)
     positions: Mapped[list[Any]] = mapped_column(JSON)
     kinds: Mapped[list[Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    # "generated", or the uploaded file's format: toml, json, evrp, evrptw
+    source: Mapped[str] = mapped_column(String(16), default="generated", server_default="generated")
+    name: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    description: Mapped[str | None] = mapped_column(Text, nullable=True)
+    text: Mapped[str | None] = mapped_column(Text, nullable=True)  # the upload as sent
+    warnings: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
 
 
 class RunRow(Base):

@@ -49,6 +49,13 @@ class RunCreate(BaseModel):
         description="Start from the learning history of this earlier run on the same world; "
         "the days continue its numbering.",
     )
+    world_id: int | None = Field(
+        None,
+        ge=1,
+        le=DB_INT_MAX,
+        description="Run on this stored world (POST /worlds, GET /worlds) instead of a "
+        "preset's; the other settings are the paper preset's and the overrides below.",
+    )
     config: dict[str, Any] = Field(
         default_factory=dict,
         description="Overrides of any run-config field (the engine's RunConfig): world, "

@@ -16,7 +16,7 @@ from app.db.migrate import current, upgrade
 from app.db.models import DB_INT_MAX, Base
 from app.db.session import make_engine, make_session_factory
 
-HEAD = "0005"
+HEAD = "0006"
 
 
 def test_models_and_migrations_agree(db_url) -> None:
@@ -276,3 +276,32 @@ def test_default_database_is_a_file_in_the_data_dir(tmp_path, monkeypatch) -> No
     assert url == f"sqlite:///{(tmp_path / 'd' / 'hierctl.db').resolve()}"
     monkeypatch.setenv("HIERCTL_DATABASE_URL", "sqlite:///elsewhere.db")
     assert Settings().url() == "sqlite:///elsewhere.db"
+
+
+def test_0006_keeps_generated_worlds_and_stores_uploaded_ones(db_url) -> None:
+    """0005 → 0006: the stored world is ``generated``; an uploaded one has no seed; back to
+    0005 the uploaded worlds go (their NULL seed has no place there), the generated stay."""
+    from alembic import command
+
+    from app.db.migrate import alembic_config
+
+    upgrade(db_url, "0005")
+    _insert_0001_history(db_url)
+    upgrade(db_url)
+    engine = make_engine(db_url)
+    with engine.begin() as db:
+        assert db.execute(text("SELECT source, seed FROM worlds")).all() == [("generated", 0)]
+        db.execute(
+            text(
+                "INSERT INTO worlds (key, seed, config, n_nodes, positions, kinds, created_at, "
+                "source, name, text, warnings) VALUES ('u', NULL, '{}', 2, '[]', '[]', "
+                "'2026-01-02 00:00:00', 'evrp', 'E-n22-k4', 'NAME: x', '[]')"
+            )
+        )
+    engine.dispose()
+    command.downgrade(alembic_config(db_url), "0005")
+    engine = make_engine(db_url)
+    assert "source" not in {c["name"] for c in inspect(engine).get_columns("worlds")}
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT key FROM worlds")).scalars().all() == ["k"]
+    engine.dispose()

@@ -18,8 +18,9 @@ router = APIRouter(prefix="/runs", tags=["world"])
 @router.get("/{run_id}/world", response_model=WorldOut, summary="The run's world")
 def get_world(run_id: PathInt, db: Annotated[Session, Depends(get_db)]) -> WorldOut:
     """Nodes, and per edge the plant's α range and speed limit (regenerated from the seed)."""
-    row = ops.get_run(db, run_id).world
-    w = generate_world(WorldConfig.model_validate(row.config), row.seed)
+    run = ops.get_run(db, run_id)
+    row = run.world  # an uploaded world has no seed of its own: its edges take the run's
+    w = generate_world(WorldConfig.model_validate(row.config), run.seed)
     d = w.distances
     n = w.n_nodes
     edges = [
@@ -38,4 +39,4 @@ def get_world(run_id: PathInt, db: Annotated[Session, Depends(get_db)]) -> World
         NodeOut(id=k, kind=w.kinds[k].value, x=float(p[0]), y=float(p[1]))
         for k, p in enumerate(w.positions)
     ]
-    return WorldOut(id=row.id, seed=row.seed, config=row.config, nodes=nodes, edges=edges)
+    return WorldOut(id=row.id, seed=run.seed, config=row.config, nodes=nodes, edges=edges)
