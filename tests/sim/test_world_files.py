@@ -142,3 +142,18 @@ def test_a_layout_config_must_match_its_counts() -> None:
         WorldConfig.model_validate({**cfg, "n_customers": 5})
     with pytest.raises(ValueError, match="not with a layout"):
         WorldConfig.model_validate({**cfg, "resample_unreachable": True})
+
+
+def test_the_rover_and_delivery_presets_are_world_files() -> None:
+    from sim.presets import preset, preset_names
+    from sim.world import unreachable_customers
+
+    assert {"rover", "delivery"} <= set(preset_names())
+    rover, delivery = preset("rover").world, preset("delivery").world
+    assert (rover.n_vehicles, rover.n_customers, rover.n_chargers) == (1, 6, 1)
+    assert (delivery.n_vehicles, delivery.n_customers, delivery.n_chargers) == (4, 40, 4)
+    w = generate_world(rover, 0)
+    np.testing.assert_array_equal(w.positions[-1], w.positions[0])  # charging at the base only
+    assert w.alpha_lo[1, 2] == 0.4 and w.v_limit[2, 1] == 2.0  # the fixed ridge-crater edge
+    for cfg in (rover, delivery):
+        assert unreachable_customers(generate_world(cfg, 0)) == ()

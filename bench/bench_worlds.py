@@ -1,0 +1,114 @@
+"""Worlds beyond the paper's: the rover and delivery presets and a 100-customer world.
+
+One run of each (sequential, one core each, in a fresh process so that its peak memory is
+its own): wall time, the Level 0 / Level 1 / plant / engine shares as bench_engine reports
+them, DM1's planning time per day, customers served per day and failures, peak RSS. Writes
+the section ``worlds`` of docs/benchmarks.md.
+
+    .venv/bin/python -m bench.bench_worlds [DAYS_ROVER] [DAYS_DELIVERY] [DAYS_100]
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import resource
+import sys
+from typing import Any
+
+from bench._report import machine_line, write_section
+
+SCALE_WORLD = {  # 100 customers, generated: depot at the centre, 8 chargers, 6 vehicles
+    "n_customers": 100,
+    "n_chargers": 8,
+    "n_vehicles": 6,
+    "grid_size": 300.0,
+    "time_limit": 200.0,
+    "depot_at_center": True,
+}
+
+
+def _config(name: str, days: int) -> Any:
+    from sim.presets import preset
+
+    if name == "100 customers":
+        return preset("paper").with_overrides(world=SCALE_WORLD, days=days)
+    return preset(name).with_overrides(days=days)
+
+
+def _measure(name: str, days: int, out: Any) -> None:
+    from sim.engine import run
+    from sim.world import generate_world, unreachable_customers
+
+    cfg = _config(name, days)
+    res = run(cfg)
+    t = res.timing
+    out.put(
+        {
+            "name": name,
+            "days": days,
+            "world": cfg.world,
+            "unreachable": len(unreachable_customers(generate_world(cfg.world, cfg.seed))),
+            "timing": t,
+            "served": res.served_per_day(),
+            "planning": [d.planning_s for d in res.days],
+            "failed": sum(d.failures for d in res.days),
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        }
+    )
+
+
+def main(days_rover: int = 5, days_delivery: int = 3, days_scale: int = 2) -> None:
+    ctx = mp.get_context("spawn")
+    rows = []
+    for name, days in (
+        ("rover", days_rover),
+        ("delivery", days_delivery),
+        ("100 customers", days_scale),
+    ):
+        queue = ctx.Queue()
+        proc = ctx.Process(target=_measure, args=(name, days, queue))
+        proc.start()
+        rows.append(queue.get())
+        proc.join()
+        r = rows[-1]
+        print(f"{name}: wall {r['timing'].wall_s:.1f} s, served {r['served']}", flush=True)
+    lines = [
+        "## Worlds beyond the paper's (rover, delivery, 100 customers)",
+        "",
+        machine_line(),
+        "",
+        "One run of each, P_E 0.95, seed 0, `never` re-planning, traces recorded, each in its "
+        "own process one after the other (the machine is shared: wall times vary with its "
+        "load). *rover* and *delivery* are the presets of the world files "
+        "`sim/worlds/data/rover.toml` and `delivery.toml` (docs/world.md); *100 customers* is "
+        f"a generated world ({', '.join(f'{k} {v}' for k, v in SCALE_WORLD.items())}). Shares "
+        "as in *Engine*: Level 0 = SA0/DM0 calls, Level 1 = SA1/DM1 calls (day plans, "
+        "arrivals), plant = true-plant steps, engine = the rest. *DM1 per day*: the day's "
+        "plan (clustering, routing, improvement). Peak RSS: the run's process.",
+        "",
+        "| world | nodes (customers, chargers, vehicles) | beyond reach | days | wall [s] | "
+        "Level 0 | Level 1 | plant | engine | DM1 per day [s] | served per day | failed "
+        "vehicle-days | peak RSS [MB] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        t, w = r["timing"], r["world"]
+        wall = t.wall_s
+        lines.append(
+            f"| {r['name']} | {1 + w.n_customers + w.n_chargers} ({w.n_customers}, "
+            f"{w.n_chargers}, {w.n_vehicles}) | {r['unreachable']} | {r['days']} | {wall:.1f} | "
+            f"{100 * t.level0_s / wall:.0f} % | {100 * t.level1_s / wall:.0f} % | "
+            f"{100 * t.plant_s / wall:.1f} % | {100 * t.engine_s / wall:.1f} % | "
+            f"{', '.join(f'{p:.2f}' for p in r['planning'])} | {r['served']} | {r['failed']} | "
+            f"{r['peak_mb']:.0f} |"
+        )
+    lines += [
+        "",
+        "Reproduce: `.venv/bin/python -m bench.bench_worlds "
+        f"{days_rover} {days_delivery} {days_scale}`.",
+    ]
+    write_section("worlds", "\n".join(lines))
+
+
+if __name__ == "__main__":
+    main(*(int(a) for a in sys.argv[1:]))
