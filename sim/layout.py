@@ -93,6 +93,11 @@ class Layout(BaseModel):
         rank = {"depot": 0, "customer": 1, "charger": 2}
         return sorted(self.nodes, key=lambda n: rank[n.kind])  # stable: file order kept
 
+    def extent(self) -> float:
+        """Side of the square [0, side]² from the origin that holds every node [m], at
+        least 10 m: the ``grid_size`` of a layout world, for displays that draw the grid."""
+        return max(10.0, *(max(n.x, n.y) for n in self.nodes))
+
     def count(self, kind: str) -> int:
         return sum(1 for n in self.nodes if n.kind == kind)
 

@@ -130,7 +130,8 @@ class WorldConfig(BaseModel):
         None,
         description="Explicit nodes (and optional per-edge α ranges and speed limits) instead "
         "of the uniform draw: a world file (sim.worlds, docs/world.md). n_customers and "
-        "n_chargers must then match it; grid_size and depot_at_center are not used.",
+        "n_chargers must then match it; depot_at_center is not used, and the readers set "
+        "grid_size to the layout's extent (Layout.extent) for displays of the grid.",
     )
 
     @model_validator(mode="after")

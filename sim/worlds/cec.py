@@ -143,6 +143,7 @@ def parse_evrp(text: str, source: str) -> WorldSource:
             n_vehicles=vehicles,
             n_customers=len(customers),
             n_chargers=len(stations),
+            grid_size=layout.extent(),
             layout=layout,
         )
     except ValidationError as e:

@@ -29,7 +29,7 @@ _LAYOUT = ("nodes", "edges")
 _FIXED = {
     "n_customers": "set by the nodes (count of kind 'customer')",
     "n_chargers": "set by the nodes (count of kind 'charger')",
-    "grid_size": "shapes a drawn layout only; the nodes give the positions",
+    "grid_size": "the nodes give the positions (grid_size becomes their extent)",
     "depot_at_center": "shapes a drawn layout only; the nodes give the positions",
     "resample_unreachable": "redraws a drawn layout; not with explicit nodes",
     "resample_attempts": "redraws a drawn layout; not with explicit nodes",
@@ -69,6 +69,7 @@ def parse_world_file(text: str, fmt: WorldFormat, source: str) -> WorldSource:
                 **params,
                 "n_customers": layout.count("customer"),
                 "n_chargers": layout.count("charger"),
+                "grid_size": layout.extent(),
                 "layout": layout,
             }
         )

@@ -97,6 +97,7 @@ def parse_evrptw(text: str, source: str) -> WorldSource:
             n_chargers=layout.count("charger"),
             time_limit=horizon * second_per_unit,
             charge_rate=100.0 / (g * q * second_per_unit),
+            grid_size=layout.extent(),
             layout=layout,
         )
     except ValidationError as e:

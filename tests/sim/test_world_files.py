@@ -157,3 +157,8 @@ def test_the_rover_and_delivery_presets_are_world_files() -> None:
     assert w.alpha_lo[1, 2] == 0.4 and w.v_limit[2, 1] == 2.0  # the fixed ridge-crater edge
     for cfg in (rover, delivery):
         assert unreachable_customers(generate_world(cfg, 0)) == ()
+
+
+def test_grid_size_of_a_layout_world_is_its_extent() -> None:
+    assert read_world(DATA / "tiny.toml").config.grid_size == 95.0  # node d at (95, 90)
+    assert read_world(DATA / "tiny.evrp").config.grid_size == 80.0  # scale 1 m per unit
