@@ -57,6 +57,45 @@ def _measure(name: str, days: int, out: Any) -> None:
     )
 
 
+def _dm1_phases() -> dict[str, Any]:
+    """DM1's day-1 plan on the 100-customer world, phase by phase (CPU seconds)."""
+    import time
+
+    from planners.clustering import cluster_customers
+    from planners.dm1 import DecisionMaker1
+    from planners.reach import unservable_customers
+    from planners.routing import route_group
+    from planners.sa1 import SituationalAwareness1
+    from planners.settings import Level1Settings
+    from sim.world import WorldConfig, generate_world, planning_problem
+
+    cfg = WorldConfig(**SCALE_WORLD)
+    world = generate_world(cfg, 0)
+    t_lo, t_hi, e_lo, e_hi = world.prior_bounds()
+    l1 = Level1Settings()
+    model = SituationalAwareness1(world.n_nodes, (t_lo, t_hi), (e_lo, e_hi), l1).model()
+    prob = DecisionMaker1(l1).planning_problem(planning_problem(world), model)
+    out: dict[str, Any] = {}
+    t = time.process_time()
+    bad = set(unservable_customers(prob))
+    out["reach"] = time.process_time() - t
+    todo = [c for c in prob.customers if c not in bad]
+    t = time.process_time()
+    groups = cluster_customers(prob, todo, cfg.n_vehicles, l1.clustering_restarts)
+    out["clustering"] = time.process_time() - t
+    out["groups"] = []
+    for g in groups:
+        t = time.process_time()
+        r = route_group(prob, sorted(g), start_node=0, start_soc=cfg.battery, start_time=0.0)
+        out["groups"].append((len(g), len(r.served), r.work, time.process_time() - t))
+    for budget in (0, l1.improvement_budget):
+        dm1 = DecisionMaker1(Level1Settings(improvement_budget=budget))
+        t = time.process_time()
+        fleet = dm1.plan(planning_problem(world), model)
+        out[f"plan {budget}"] = (time.process_time() - t, sum(len(p.served) for p in fleet.plans))
+    return out
+
+
 def main(days_rover: int = 5, days_delivery: int = 3, days_scale: int = 2) -> None:
     ctx = mp.get_context("spawn")
     rows = []
@@ -102,6 +141,35 @@ def main(days_rover: int = 5, days_delivery: int = 3, days_scale: int = 2) -> No
             f"{', '.join(f'{p:.2f}' for p in r['planning'])} | {r['served']} | {r['failed']} | "
             f"{r['peak_mb']:.0f} |"
         )
+    ph = _dm1_phases()
+    budget = max(int(k.split()[1]) for k in ph if k.startswith("plan "))
+    (b0, n0), (b1, n1) = ph["plan 0"], ph[f"plan {budget}"]
+    groups = ph["groups"]
+    lines += [
+        "",
+        "Where DM1's time goes on the 100-customer world (day-1 plan under the priors, CPU "
+        f"seconds in this process): reach (unservable customers) {ph['reach']:.2f} s, "
+        f"clustering {ph['clustering']:.2f} s into groups of "
+        f"{', '.join(str(g[0]) for g in groups)}, then the exact route of each group:",
+        "",
+        "| group size | served | labels expanded | CPU [s] |",
+        "|---|---|---|---|",
+        *(f"| {n} | {sv} | {work} | {cpu:.2f} |" for n, sv, work, cpu in groups),
+        "",
+        f"The whole plan: {b0:.1f} s without the improvement (budget 0, {n0} customers "
+        f"planned), {b1:.1f} s with the default budget of {budget} labels ({n1} planned). "
+        "So the exact per-vehicle router on groups of 15 customers is the cost (its labels "
+        "grow exponentially with the group; on the paper preset's groups of ~10 the "
+        "improvement's whole budget costs ~0.15 s, planners/settings.py), not the clustering "
+        "or the reach test. The improvement's label "
+        "budget is checked between moves, so its first move (two re-solves of ~15-customer "
+        "groups, several times the budget) spends it. Nothing in DM1 bounds one group's exact "
+        "solve: the router's own work budget (issue 18) is where to bound it. Until then the "
+        "cost is set by customers per vehicle (here 100 / 6 ≈ 17 before the reach test). The "
+        "service refuses this world by default: it accepts at most `HIERCTL_MAX_CUSTOMERS` = "
+        "60 customers and `HIERCTL_MAX_VEHICLES` = 10 vehicles per run (and a world file at "
+        "most 200 customers, 20 chargers, 20 vehicles, whatever the settings).",
+    ]
     lines += [
         "",
         "Reproduce: `.venv/bin/python -m bench.bench_worlds "
