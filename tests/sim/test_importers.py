@@ -140,3 +140,18 @@ def test_a_bad_evrptw_file_names_the_line(
     assert e.value.field == field
     assert reason in e.value.reason, str(e.value)
     assert str(e.value).startswith(f"bad.txt, line {e.value.line}: ")
+
+
+def test_the_cec12_instance_runs_a_day_deterministically() -> None:
+    from sim.config import RunConfig
+    from sim.engine import Engine
+
+    cfg = RunConfig().with_overrides(
+        world=read_world(DATA / "E-n22-k4.evrp").config, days=1, record_traces=False
+    )
+    a, b = Engine(cfg).run(), Engine(cfg).run()
+    day = a.days[0]
+    assert day.customers_planned == 21 and day.failures == 0  # every customer, 4 vehicles
+    assert [v.min_soc_actual for v in day.vehicles] == [
+        v.min_soc_actual for v in b.days[0].vehicles
+    ]
