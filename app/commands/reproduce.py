@@ -155,10 +155,14 @@ def reproduce(
         raise typer.BadParameter("give --seed or --seeds, not both")
     labels = [k for k, (_, replan, _) in RUNS.items() if on_divergence or replan == "never"]
 
+    warned: list[bool] = []  # the world file's warnings once, not once per run
+
     def cfg_of(label: str, s: int | None, **extra: object) -> RunConfig:
         pe, replan, _ = RUNS[label]
         options = {"p_e": pe, "seed": s, "days": days, "replan": replan, **extra}
-        return build_config(preset_name, config, options, world)
+        cfg = build_config(preset_name, config, options, world, warn=not warned)
+        warned.append(True)
+        return cfg
 
     if seeds is not None:
         cfgs = {

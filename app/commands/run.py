@@ -24,15 +24,16 @@ def build_config(
     config_file: Path | None,
     overrides: dict[str, Any],
     world_file: Path | None = None,
+    warn: bool = True,
 ) -> RunConfig:
     """Preset, the world file, the config file, the command-line options; errors as
-    BadParameter."""
+    BadParameter. ``warn``: print the world file's warnings (once per command)."""
     try:
         cfg = preset(preset_name)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
     if world_file is not None:
-        cfg = with_world_file(cfg, world_file)
+        cfg = with_world_file(cfg, world_file, warn)
     if config_file is not None:
         cfg = _from_file(config_file, cfg)
     try:
@@ -43,7 +44,7 @@ def build_config(
         raise typer.BadParameter(str(e)) from None
 
 
-def with_world_file(cfg: RunConfig, path: Path) -> RunConfig:
+def with_world_file(cfg: RunConfig, path: Path, warn: bool = True) -> RunConfig:
     """``cfg`` on the world of ``path`` (world file, .evrp or E-VRPTW); warnings to stderr."""
     try:
         source = read_world(path)
@@ -52,7 +53,7 @@ def with_world_file(cfg: RunConfig, path: Path) -> RunConfig:
         raise bad("--world", str(e)) from None
     except ValidationError as e:
         raise bad("--world", f"{path}: {validation_message(e)}") from None
-    for warning in source.warnings:
+    for warning in source.warnings if warn else ():
         typer.echo(f"{path}: {warning}", err=True)
     return cfg
 

@@ -50,3 +50,11 @@ def test_run_on_an_instance_prints_its_warnings_and_runs(tmp_path: Path) -> None
     assert "ServiceTime dropped on 4 customers" in r.output
     assert "4 customers, 2 chargers, 2 vehicles on the world file's layout" in r.output
     assert (tmp_path / "results.json").is_file()
+
+
+def test_reproduce_prints_the_warnings_once(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    out.write_text("a file, not a directory: reproduce stops before any run")
+    r = runner.invoke(cli, ["reproduce", "--world", str(DATA / "tiny.evrp"), "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.count("DEMAND_SECTION dropped") == 1
