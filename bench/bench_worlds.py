@@ -6,6 +6,7 @@ them, DM1's planning time per day, customers served per day and failures, peak R
 the section ``worlds`` of docs/benchmarks.md.
 
     .venv/bin/python -m bench.bench_worlds [DAYS_ROVER] [DAYS_DELIVERY] [DAYS_100]
+    .venv/bin/python -m bench.bench_worlds phases N_VEHICLES   # DM1's phases only, printed
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def _measure(name: str, days: int, out: Any) -> None:
     )
 
 
-def _dm1_phases() -> dict[str, Any]:
+def _dm1_phases(n_vehicles: int = SCALE_WORLD["n_vehicles"]) -> dict[str, Any]:
     """DM1's day-1 plan on the 100-customer world, phase by phase (CPU seconds)."""
     import time
 
@@ -69,7 +70,7 @@ def _dm1_phases() -> dict[str, Any]:
     from planners.settings import Level1Settings
     from sim.world import WorldConfig, generate_world, planning_problem
 
-    cfg = WorldConfig(**SCALE_WORLD)
+    cfg = WorldConfig(**{**SCALE_WORLD, "n_vehicles": n_vehicles})
     world = generate_world(cfg, 0)
     t_lo, t_hi, e_lo, e_hi = world.prior_bounds()
     l1 = Level1Settings()
@@ -179,4 +180,7 @@ def main(days_rover: int = 5, days_delivery: int = 3, days_scale: int = 2) -> No
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:]))
+    if sys.argv[1:2] == ["phases"]:
+        print(_dm1_phases(int(sys.argv[2])))
+    else:
+        main(*(int(a) for a in sys.argv[1:]))
