@@ -31,6 +31,7 @@ from app.api.routes import (
     studies,
     traces,
     world,
+    worlds,
 )
 from app.body_limit import BodyLimit
 from app.cluster import connect
@@ -97,7 +98,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     openapi.install(app)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
-    for r in (runs, world, days, traces, edges, events, plan, presets, findings, studies):
+    routers = (runs, world, worlds, days, traces, edges, events, plan, presets, findings, studies)
+    for r in routers:
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # JSON (traces, days) ~5-10× smaller
