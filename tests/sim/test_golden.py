@@ -14,8 +14,9 @@ from sim.presets import preset
 from sim.results import to_dict
 
 # issue 17: the walk-based unservable set and the LMPC's acceleration weight 1e-4; then the
-# config's new level0.batch_solver field (issue 19), the numbers unchanged
-GOLDEN = "2f4fe4d5006fab36a6e02b28b8ff33ce089f1e9a7934b8a8905e6e955406f95b"
+# config's new fields level0.batch_solver (issue 19) and world.layout (issue 20), the numbers
+# unchanged
+GOLDEN = "62285a318305cda8d319b2a9d74dc302fad4ed1d39c8c68a2665b0300c50dd80"
 
 
 def result_digest(result: dict) -> str:
