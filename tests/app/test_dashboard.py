@@ -1195,3 +1195,36 @@ def test_keyboard_opens_runs_and_ticks_them(page, server, launched, failing) -> 
     page.keyboard.press("Home")
     assert int(page.input_value("#day-slider")) == 1 <= before
     chart(page, "chart-served", f"run-{b}-days-{len(failing['days'])}")
+
+
+def test_the_launch_form_uploads_a_world_file_and_runs_on_it(page, server, tmp_path) -> None:
+    # issue 20: the form picks a stored world; a file from the disk is uploaded first
+    worlds = Path(__file__).resolve().parents[1] / "data" / "worlds"
+    bad = tmp_path / "bad.toml"
+    bad.write_text((worlds / "tiny.toml").read_text().replace('kind = "depot"', 'kind = "dpt"'))
+    page.set_input_files("#f-world-file", str(bad))
+    page.wait_for_selector("#form-error:not([hidden])", timeout=TIMEOUT_MS)
+    assert "line" in page.inner_text("#form-error") and "kind" in page.inner_text("#form-error")
+    assert page.input_value("#f-world") == ""  # nothing stored, nothing chosen
+    page.set_input_files("#f-world-file", str(worlds / "tiny.toml"))
+    page.wait_for_function("document.getElementById('f-world').value !== ''", timeout=TIMEOUT_MS)
+    world_id = int(page.input_value("#f-world"))
+    with api(server) as c:
+        stored = c.get(f"/worlds/{world_id}").json()
+    assert stored["name"] == "tiny.toml" and stored["n_customers"] == 4
+    assert "4 customers" in page.inner_text(f"#f-world option[value='{world_id}']")
+    page.fill("#f-days", "1")
+    page.fill("#f-customers", "9")  # a world override: the file is the world, so it is dropped
+    page.click("#f-submit")
+    page.wait_for_selector("#run-meta", timeout=TIMEOUT_MS)
+    page.wait_for_function(
+        "document.getElementById('run-meta').textContent.startsWith('world:')",
+        timeout=TIMEOUT_MS,
+    )
+    with api(server) as c:
+        run = c.get("/runs").json()["items"][0]
+        assert run["preset"] == f"world:{world_id}"
+        assert c.get(f"/runs/{run['id']}/world").json()["nodes"] == stored["nodes"]
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']", timeout=30_000)
+    assert page.locator(f"#f-world option[value='{world_id}']").count() == 1  # listed again
