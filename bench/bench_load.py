@@ -29,7 +29,6 @@ from pathlib import Path
 
 import gevent
 import httpx
-import numpy as np
 from locust import HttpUser, between, task
 from locust.env import Environment
 
@@ -38,25 +37,14 @@ sys.path.insert(0, str(ROOT))
 
 from bench._report import machine_line, write_section  # noqa: E402
 from bench.bench_api import start_server  # noqa: E402
+from tests.app.plan_bodies import plan_graph  # noqa: E402
 
 RUN = {"preset": "small", "seed": 1, "days": 2}
 BUSY = {"preset": "paper", "days": 100}  # ~40 s alone for 20 days: it outlasts the test
 STORED: dict[str, int] = {}
 
 
-def plan_body(n_customers: int = 8) -> dict:
-    rng = np.random.default_rng(3)
-    kinds = ["depot"] + ["customer"] * n_customers + ["charger"]
-    pos = rng.uniform(0, 100, size=(len(kinds), 2))
-    edges = []
-    for i in range(len(kinds)):
-        for j in range(i + 1, len(kinds)):
-            d = float(np.hypot(*(pos[i] - pos[j])))
-            edges.append({"i": i, "j": j, "time": d / 5 + 2, "energy": 0.4 * d})
-    return {"nodes": [{"kind": k} for k in kinds], "edges": edges, "time_limit": 300.0}
-
-
-PLAN = plan_body()
+PLAN = {k: v for k, v in plan_graph(8).items() if k != "fleet_size"}
 
 
 class Reader(HttpUser):

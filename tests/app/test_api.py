@@ -17,6 +17,7 @@ import pytest
 from sim.engine import Engine
 from sim.presets import preset
 from tests.app.conftest import Server, finished, wait_for
+from tests.app.plan_bodies import plan_graph
 
 WORLD = {"n_customers": 4, "grid_size": 100.0, "time_limit": 300.0}
 SMALL = {"preset": "small", "seed": 1, "days": 3, "config": {"world": WORLD}}
@@ -703,28 +704,11 @@ def test_list_runs_is_paginated(server, first_run) -> None:
         assert c.get("/runs", params={"status": "sleeping"}).status_code == 422
 
 
-def _graph(n_customers: int) -> dict:
-    rng = np.random.default_rng(3)
-    kinds = ["depot"] + ["customer"] * n_customers + ["charger"]
-    pos = rng.uniform(0, 100, size=(len(kinds), 2))
-    edges = []
-    for i in range(len(kinds)):
-        for j in range(i + 1, len(kinds)):
-            d = float(np.hypot(*(pos[i] - pos[j])))
-            edges.append({"i": i, "j": j, "time": d / 5 + 2, "energy": 0.4 * d})
-    return {
-        "nodes": [{"kind": k} for k in kinds],
-        "edges": edges,
-        "fleet_size": 2,
-        "time_limit": 300.0,
-    }
-
-
 def test_plan_level1_alone(server) -> None:
     from planners.dm1 import DecisionMaker1
     from planners.problem import ProblemData
 
-    body = _graph(5)
+    body = plan_graph(5)
     with server.client() as c:
         r = c.post("/plan", json=body)
         assert r.status_code == 200, r.text
@@ -743,7 +727,7 @@ def test_plan_level1_alone(server) -> None:
         assert r.status_code == 422 and "missing edge" in r.json()["detail"]
         r = c.post("/plan", json={**body, "nodes": [{"kind": "customer"}] * 7})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "nodes"
-        r = c.post("/plan", json=_graph(31))
+        r = c.post("/plan", json=plan_graph(31))
         assert r.status_code == 422 and "at most 30 customers" in r.json()["detail"]
         # bounds instead of T̂/Ê: the upper ones are planned with
         as_bounds = {

@@ -13,13 +13,13 @@ import time
 from collections.abc import Iterator
 
 import httpx
-import numpy as np
 import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.pool import NullPool
 
 from app.errors import public_reason
 from tests.app.conftest import Server
+from tests.app.plan_bodies import plan_graph
 
 LIMITS = {
     "HIERCTL_PLAN_CONCURRENCY": "1",
@@ -30,24 +30,7 @@ LIMITS = {
 }
 
 
-def graph(n_customers: int, fleet_size: int = 2, time_limit: float = 300.0) -> dict:
-    rng = np.random.default_rng(3)
-    kinds = ["depot"] + ["customer"] * n_customers + ["charger"]
-    pos = rng.uniform(0, 100, size=(len(kinds), 2))
-    edges = []
-    for i in range(len(kinds)):
-        for j in range(i + 1, len(kinds)):
-            d = float(np.hypot(*(pos[i] - pos[j])))
-            edges.append({"i": i, "j": j, "time": d / 5 + 2, "energy": 0.4 * d})
-    return {
-        "nodes": [{"kind": k} for k in kinds],
-        "edges": edges,
-        "fleet_size": fleet_size,
-        "time_limit": time_limit,
-    }
-
-
-HARD = graph(16, fleet_size=1, time_limit=2000.0)  # ~150 s and ~800 MB unbounded (the issue)
+HARD = plan_graph(16, fleet_size=1, time_limit=2000.0)  # ~150 s and ~800 MB unbounded (the issue)
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +60,7 @@ def _wait_no_planners(srv: Server, timeout: float = 5.0) -> None:
 
 def test_a_plan_within_budget_is_optimal(srv) -> None:
     with srv.client() as c:
-        r = c.post("/plan", json=graph(5))
+        r = c.post("/plan", json=plan_graph(5))
     assert r.status_code == 200, r.text
     assert r.json()["optimal"] is True and r.json()["bound"] is None
 
@@ -89,7 +72,7 @@ def test_the_router_budget_returns_the_best_plan_found(srv) -> None:
     out = compute(HARD, {}, labels=20_000, seconds=1000)
     assert out["optimal"] is False and out["bound"] == "labels"
     assert out["plans"][0]["feasible"] and out["n_served"] >= 1
-    full = compute(graph(5), {}, labels=20_000, seconds=1000)
+    full = compute(plan_graph(5), {}, labels=20_000, seconds=1000)
     assert full["optimal"] is True
     t0 = time.monotonic()
     timed = compute(HARD, {}, labels=10**9, seconds=0.3)
@@ -129,7 +112,7 @@ def test_a_plan_past_its_wall_clock_limit_is_a_503_and_the_server_stays_responsi
     assert httpx.get(f"{srv.url}/healthz", timeout=5).status_code == 200
     assert time.monotonic() - h0 < 1.0  # the event loop is not computing the plan
     with srv.client() as c:  # the one slot is taken: 429 with Retry-After
-        busy = c.post("/plan", json=graph(3))
+        busy = c.post("/plan", json=plan_graph(3))
     assert busy.status_code == 429 and int(busy.headers["Retry-After"]) > 0
     assert busy.json()["errors"][0]["reason"]
     t.join()
@@ -147,7 +130,7 @@ def test_a_client_that_goes_away_stops_its_plan(srv) -> None:
     _wait_no_planners(srv, timeout=0.9)
     assert time.monotonic() - t0 < 1.8  # killed at the disconnect, not at the 2 s limit
     with srv.client() as c:
-        assert c.post("/plan", json=graph(3)).status_code == 200  # the slot is free
+        assert c.post("/plan", json=plan_graph(3)).status_code == 200  # the slot is free
 
 
 def test_bodies_over_the_limit_are_413_before_parsing(srv) -> None:
@@ -179,9 +162,9 @@ def test_bodies_over_the_limit_are_413_before_parsing(srv) -> None:
         ("/runs", {"config": {"world": {"grid_size": 1e308}}}, "config.world.grid_size"),
         ("/runs", {"config": {"world": {"time_limit": 1e-9}}}, "config.world.time_limit"),
         ("/runs", {"days": 365, "config": {"world": {"time_limit": 1e5}}}, "config"),
-        ("/plan", {**graph(3), "fleet_size": True}, "fleet_size"),
-        ("/plan", {**graph(3), "settings": {"clustering_restarts": 10**6}}, None),
-        ("/plan", {**graph(3), "settings": {"clustering_restarts": True}}, None),
+        ("/plan", {**plan_graph(3), "fleet_size": True}, "fleet_size"),
+        ("/plan", {**plan_graph(3), "settings": {"clustering_restarts": 10**6}}, None),
+        ("/plan", {**plan_graph(3), "settings": {"clustering_restarts": True}}, None),
     ],
 )
 def test_nonsense_and_resource_exhausting_configs_are_422(srv, path, body, field) -> None:
@@ -198,7 +181,7 @@ def test_nonsense_and_resource_exhausting_configs_are_422(srv, path, body, field
 
 
 def test_an_infinite_time_limit_is_422(srv) -> None:
-    raw = json.dumps(graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
+    raw = json.dumps(plan_graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
     with srv.client() as c:
         r = c.post("/plan", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422 and r.json()["errors"][0]["field"] == "time_limit", r.text
@@ -292,11 +275,20 @@ def test_sigterm_stops_a_plan_in_progress(srv) -> None:
     while not _planners(srv):
         assert time.monotonic() - t0 < 5
         time.sleep(0.05)
-    planner = _planners(srv)[0]
-    srv.proc.send_signal(signal.SIGTERM)
-    srv.proc.wait(timeout=15)
-    assert time.monotonic() - t0 < 1.9  # before the plan's own 2 s limit
-    t.join()
     import psutil
 
-    assert not psutil.pid_exists(planner) or psutil.Process(planner).status() == "zombie"
+    planner = _planners(srv)[0]
+    born = psutil.Process(planner).create_time()  # epoch seconds, as time.time()
+    srv.proc.send_signal(signal.SIGTERM)
+
+    def gone() -> bool:
+        return not psutil.pid_exists(planner) or psutil.Process(planner).status() == "zombie"
+
+    while not gone():
+        assert time.time() - born < 10, "the planner outlived the server's SIGTERM"
+        time.sleep(0.01)
+    # killed by the shutdown, not ended by its own 2 s wall-clock limit (timed from the
+    # planner's own start, so a slow spawn on a loaded machine does not count against it)
+    assert time.time() - born < 1.9
+    srv.proc.wait(timeout=15)
+    t.join()
