@@ -144,6 +144,7 @@ def resume_study(session: Session, study_id: int) -> list[int]:
             select(RunRow.id)
             .where(RunRow.id.in_(run_ids(session, study_id)))
             .where(RunRow.status.in_([s.value for s in RESUMABLE]))
+            .order_by(RunRow.id)  # requeued in the order created (PostgreSQL has no default)
         )
     )
     resumed = []
@@ -163,6 +164,7 @@ def cancel_study(session: Session, study_id: int) -> int:
             select(RunRow.id)
             .where(RunRow.id.in_(run_ids(session, study_id)))
             .where(RunRow.status.in_([s.value for s in ACTIVE]))
+            .order_by(RunRow.id)
         )
     )
     n = 0

@@ -32,6 +32,9 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 WORLD = {"grid_size": 100.0, "time_limit": 300.0}
+# The page against one store: the browser tests check what the page shows; the store and
+# the API behind it are tested on SQLite and PostgreSQL by test_store, test_api and the rest.
+SERVER_BACKENDS = ["sqlite"]
 SMALL = {"preset": "small", "seed": 1, "days": 2, "config": {"world": {**WORLD, "n_customers": 4}}}
 # P_E 0.2 learns bounds so tight that a vehicle fails within 4 days (same seed: same days)
 FAILING = {"preset": "small", "seed": 1, "days": 4, "p_e": 0.2}
@@ -427,15 +430,16 @@ def test_edge_bounds_and_time_vs_soc_along_the_edge(launched, server) -> None:
 def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
     page, server, browser
 ) -> None:
-    # on SMALL's world edge (0, 5) is first driven on day 3: days 1-2 show a stand-in edge
-    config = {**SMALL["config"], "focus_edge": [0, 5]}
+    # on this world (SMALL's with 5 customers) edge (3, 4) is first driven on day 3: days 1-2
+    # show a stand-in edge
+    config = {"world": {**WORLD, "n_customers": 5}, "focus_edge": [3, 4]}
     with api(server) as c:
         rid = c.post("/runs", json={**SMALL, "config": config}).json()["id"]
         wait_for(c, rid, finished, timeout=120)
         edges = {
             f"{e['i']}-{e['j']}": e["observations"] for e in c.get(f"/runs/{rid}/edges").json()
         }
-    assert not edges.get("0-5") and len(edges) >= 2, f"(0, 5) driven by day 2 now: {edges}"
+    assert not edges.get("3-4") and len(edges) >= 2, f"(3, 4) driven by day 2 now: {edges}"
     page.evaluate("() => window.hierctl.refreshRuns()")
     page.evaluate(f"() => window.hierctl.openRun({rid})")
     page.wait_for_selector(
@@ -443,7 +447,7 @@ def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
         timeout=TIMEOUT_MS,
     )
     stand_in = page.input_value("#edge-select")
-    assert stand_in in edges and stand_in != "0-5"
+    assert stand_in in edges and stand_in != "3-4"
     # a second tab where the user picks an edge themselves: that choice stays
     picked = open_page(browser, server, f"/#run-{rid}")
     try:
@@ -459,19 +463,19 @@ def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
         with api(server) as c:
             assert c.post(f"/runs/{rid}/extend", json={"days": 2}).status_code == 202
             wait_for(c, rid, finished, timeout=120)
-            assert c.get(f"/runs/{rid}/edges/0/5").json()["observations"]  # driven on day 3/4
+            assert c.get(f"/runs/{rid}/edges/3/4").json()["observations"]  # driven on day 3/4
         # followed live (no reload): the focus edge once it has data, the user's pick kept
         page.wait_for_selector(
             f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-4']",
             timeout=TIMEOUT_MS,
         )
         assert (
-            page.get_attribute("#chart-edge-soc", "data-rendered") == f"run-{rid}-edge-0-5-days-4"
+            page.get_attribute("#chart-edge-soc", "data-rendered") == f"run-{rid}-edge-3-4-days-4"
         )
-        assert page.input_value("#edge-select") == "0-5"
-        f5 = chart(page, "chart-edge-soc", f"run-{rid}-edge-0-5-days-4")
+        assert page.input_value("#edge-select") == "3-4"
+        f5 = chart(page, "chart-edge-soc", f"run-{rid}-edge-3-4-days-4")
         f5 = [n for n in f5 if n.startswith("day ") and " · v" in n]
-        assert f5 and all(" 0→5" in n or " 5→0" in n for n in f5)
+        assert f5 and all(" 3→4" in n or " 4→3" in n for n in f5)
         picked.wait_for_selector(
             f"#chart-edge-soc[data-rendered^='run-{rid}-edge-'][data-rendered$='-days-4']",
             timeout=TIMEOUT_MS,
@@ -1197,8 +1201,10 @@ def test_keyboard_opens_runs_and_ticks_them(page, server, launched, failing) -> 
     chart(page, "chart-served", f"run-{b}-days-{len(failing['days'])}")
 
 
-def test_the_launch_form_uploads_a_world_file_and_runs_on_it(page, server, tmp_path) -> None:
-    # issue 20: the form picks a stored world; a file from the disk is uploaded first
+def test_the_launch_form_uploads_a_world_file_and_runs_on_it(browser, server, tmp_path) -> None:
+    # issue 20: the form picks a stored world; a file from the disk is uploaded first. The page
+    # starts on no run (a missing one), so what it draws is this test's run only.
+    page = open_page(browser, server, "/#run-999999")
     worlds = Path(__file__).resolve().parents[1] / "data" / "worlds"
     bad = tmp_path / "bad.toml"
     bad.write_text((worlds / "tiny.toml").read_text().replace('kind = "depot"', 'kind = "dpt"'))
@@ -1225,6 +1231,13 @@ def test_the_launch_form_uploads_a_world_file_and_runs_on_it(page, server, tmp_p
         run = c.get("/runs").json()["items"][0]
         assert run["preset"] == f"world:{world_id}"
         assert c.get(f"/runs/{run['id']}/world").json()["nodes"] == stored["nodes"]
+        wait_for(c, run["id"], finished, timeout=120)
     page.reload()
     page.wait_for_selector("body[data-ready='1']", timeout=30_000)
     assert page.locator(f"#f-world option[value='{world_id}']").count() == 1  # listed again
+    # the finished run on the file's world draws like any other (the page's errors fail it)
+    page.wait_for_selector(f"#chart-served[data-rendered^='run-{run['id']}']", timeout=TIMEOUT_MS)
+    page.wait_for_selector(f"#chart-edge-soc[data-rendered^='run-{run['id']}-edge-']",
+                           timeout=TIMEOUT_MS)  # fmt: skip
+    page.close()
+    assert not page.errors, page.errors

@@ -90,7 +90,7 @@ def test_ctrl_c_stops_the_command_with_130_and_writes_nothing(tmp_path: Path) ->
     import time
 
     out = tmp_path / "edge.json"
-    # 40 traversals of a long edge: ~1 min of work, interrupted 2 s in, mid-traversal
+    # 40 traversals of a long edge (~10 s of work), interrupted 2 s in, mid-traversal
     # or inside a batch IPOPT solve (which used to swallow the SIGINT)
     cmd = [sys.executable, "-m", "app.cli", "edge", "--length", "120", "--v-max", "5"]
     proc = subprocess.Popen(
@@ -98,6 +98,9 @@ def test_ctrl_c_stops_the_command_with_130_and_writes_nothing(tmp_path: Path) ->
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a Ctrl-C the child can receive even where this process ignores SIGINT (a job a
+        # non-interactive shell put in the background: the child would inherit SIG_IGN)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stdout is not None
     assert proc.stdout.readline().startswith("edge 120 m")  # imported, now driving

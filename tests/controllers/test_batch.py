@@ -110,6 +110,9 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
     x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
     b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    # Python leaves SIGINT ignored when it started ignored (a job a non-interactive shell put
+    # in the background, as CI may run the suite): give it Python's Ctrl-C for this test
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
     t0 = time.perf_counter()
     timer.start()
     try:
@@ -117,6 +120,7 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
             b.solve(x0, 60.0, 6.0, 0.3, 50.0)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, before)
     assert time.perf_counter() - t0 < 3.0  # the first solve alone runs ~4 s
 
 
