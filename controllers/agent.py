@@ -48,10 +48,9 @@ class Level0Agent:
     def is_arrived(self, state: np.ndarray) -> bool:
         return self.dm0.is_arrived(state)
 
-    def end_edge(self, trajectory: EdgeTrajectory) -> float:
-        """Arrival: SA0 learns α from the traversal (eq. alphaestimate), SS grows. Returns α̂."""
-        self.dm0.end_edge(trajectory)
-        return self.sa0.update(self._edge, trajectory.states[:, V], trajectory.states[:, SOC])
+    def end_edge(self, trajectory: EdgeTrajectory) -> float | None:
+        """Arrival: :meth:`finish_traversal` of a traversal that did not strand."""
+        return self.finish_traversal(trajectory, stranded=False)
 
     def finish_traversal(
         self,

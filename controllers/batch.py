@@ -233,7 +233,7 @@ class BatchOCP:
         # many iterations, ~5x a normal solve), so go straight to the solve without the row;
         # the same answer as failing first, since both start from x_init
         soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
-        solver_failed = soc_relaxed = False
+        soc_relaxed = False
         sol = None
         for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
@@ -246,8 +246,7 @@ class BatchOCP:
                 break
             # retry without SOC_T >= SOC_ref (the delivered plan decides the flag below)
         solve_ms = (time.perf_counter() - t0) * 1e3
-        if sol is None:
-            solver_failed = True
+        solver_failed = sol is None
         if sol is None:
             # the guess (turn, then bang-bang) is the plan, sampled on the dt grid itself: on
             # the OCP's grid a long slow edge has intervals of seconds, and the linear

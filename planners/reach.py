@@ -39,9 +39,10 @@ def unservable_customers(problem: ProblemData) -> tuple[int, ...]:
     st, se = _shortest(problem.time), _shortest(problem.energy)
     may = set(_may_be_served(problem, st, se))
     servable = {c for c in may if route_group(problem, [c]).served}
+    weights = (problem.time.tolist(), problem.energy.tolist())  # once, not per search
     for c in sorted(may - servable):
         if c not in servable:
-            servable.update(_walk_through(problem, c, st, se))
+            servable.update(_walk_through(problem, c, st, se, weights))
     return tuple(c for c in problem.customers if c not in servable)
 
 
@@ -73,11 +74,16 @@ def _may_be_served(problem: ProblemData, st: np.ndarray, se: np.ndarray) -> list
 
 
 def _walk_through(
-    problem: ProblemData, target: int, st: np.ndarray, se: np.ndarray
+    problem: ProblemData,
+    target: int,
+    st: np.ndarray,
+    se: np.ndarray,
+    weights: tuple[list[list[float]], list[list[float]]],
 ) -> tuple[int, ...]:
-    """The customers on a feasible walk depot → ``target`` → depot, or () if none."""
+    """The customers on a feasible walk depot → ``target`` → depot, or () if none
+    (``weights``: the time and energy matrices as nested lists)."""
     n, depot = problem.n_nodes, problem.depot
-    tw, ew = problem.time.tolist(), problem.energy.tolist()
+    tw, ew = weights
     is_ch = [k is NodeKind.CHARGER for k in problem.kinds]
     inv_r, full = 1.0 / problem.charge_rate, problem.usable_energy
     b0, avail = full, problem.time_limit + EPS  # a full battery at the start
