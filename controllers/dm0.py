@@ -167,7 +167,7 @@ class DecisionMaker0:
             raise RuntimeError("step: call begin_edge first")
         s, k = self.settings, self._k
         x = self._frame.to_edge(np.asarray(state, dtype=float))
-        ss_pts, val, ids = self._ss.local(self._query, s.ss_points, _NN_WEIGHTS)
+        ss_pts, val, lo = self._ss.local(self._query, s.ss_points, _NN_WEIGHTS)
         lam0 = np.zeros(self.lmpc.k)
         lam0[int(np.argmin(((ss_pts[:, :4] - self._query[:4]) ** 2).sum(axis=1)))] = 1.0
         self._w[2 * s.horizon : 2 * s.horizon + self.lmpc.k] = lam0
@@ -180,7 +180,7 @@ class DecisionMaker0:
             w, xp, ok = self.lmpc.solve(self._w, p, self._bounds, iters)
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
         if ok:
-            u, plan = self._accept(k, w, xp, ss_pts, val, ids)
+            u, plan = self._accept(k, w, xp, lo)
         else:
             u, plan = self._fallback(k, x)
         self._executed.append(np.asarray(state, dtype=float))
@@ -188,11 +188,10 @@ class DecisionMaker0:
         self._k += 1
         return u, plan
 
-    def _accept(self, k, w, xp, ss_pts, val, ids) -> tuple[np.ndarray, Plan0]:
+    def _accept(self, k, w, xp, lo) -> tuple[np.ndarray, Plan0]:
         n, kk = self.lmpc.n, self.lmpc.k
         lam = w[2 * n : 2 * n + kk]
-        j = int(np.argmax(lam))
-        traj_id, idx = ids[j]
+        traj_id, idx = SafeSet.column(lo, int(np.argmax(lam)), self.settings.ss_points)
         plan = self._plan(k, "lmpc", w[: 2 * n].reshape(n, NU), xp, traj_id, idx)
         self._last = (k, w, xp, plan)
         # warm start of the next step: the shifted solution, the terminal state as NN query

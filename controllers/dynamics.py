@@ -32,8 +32,13 @@ DELTA_MAX = 0.5 * math.pi
 SOC_MIN, SOC_MAX = 0.0, 100.0
 
 
+_SYMBOLIC = (ca.SX, ca.MX, ca.DM)
+
+
 def _is_symbolic(*args: Any) -> bool:
-    return any(isinstance(a, ca.SX | ca.MX | ca.DM) for a in args)
+    # a tuple, not a union: isinstance over a union costs ~3x more, and the plant calls this
+    # every control step
+    return any(isinstance(a, _SYMBOLIC) for a in args)
 
 
 def rhs(x: Any, u: Any, alpha: Any) -> Any:

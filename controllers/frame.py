@@ -8,7 +8,7 @@ an edge is independent of where the edge lies on the map.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,22 +19,25 @@ from controllers.dynamics import THETA, wrap_angle
 class EdgeFrame:
     origin: tuple[float, float]
     goal: tuple[float, float]
+    # derived once: DM0 maps the state into this frame every control step
+    length: float = field(init=False, repr=False, compare=False)
+    phi: float = field(init=False, repr=False, compare=False)
+    _cos: float = field(init=False, repr=False, compare=False)
+    _sin: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if self.length <= 1e-9:
+        dz, dy = self.goal[0] - self.origin[0], self.goal[1] - self.origin[1]
+        length, phi = math.hypot(dz, dy), math.atan2(dy, dz)
+        if length <= 1e-9:
             raise ValueError("goal: must differ from the departure position")
-
-    @property
-    def length(self) -> float:
-        return math.hypot(self.goal[0] - self.origin[0], self.goal[1] - self.origin[1])
-
-    @property
-    def phi(self) -> float:
-        return math.atan2(self.goal[1] - self.origin[1], self.goal[0] - self.origin[0])
+        for name, value in (("length", length), ("phi", phi)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_cos", math.cos(phi))
+        object.__setattr__(self, "_sin", math.sin(phi))
 
     def to_edge(self, x: np.ndarray) -> np.ndarray:
         """World states (…, 5) → edge-frame states."""
-        c, s = math.cos(self.phi), math.sin(self.phi)
+        c, s = self._cos, self._sin
         x = np.asarray(x, dtype=float)
         out = x.copy()
         dz, dy = x[..., 0] - self.origin[0], x[..., 1] - self.origin[1]
@@ -45,7 +48,7 @@ class EdgeFrame:
 
     def to_world(self, x: np.ndarray) -> np.ndarray:
         """Edge-frame states (…, 5) → world states."""
-        c, s = math.cos(self.phi), math.sin(self.phi)
+        c, s = self._cos, self._sin
         x = np.asarray(x, dtype=float)
         out = x.copy()
         out[..., 0] = self.origin[0] + c * x[..., 0] - s * x[..., 1]

@@ -117,6 +117,7 @@ class LMPC:
             sizes = (self.nw, self.np, self.ng, self.ng, self.nw, self.nw)
             self._args = tuple(np.zeros(m) for m in sizes)
             self._w_out, self._x_out = np.zeros(self.nw), np.zeros(NX * (n + 1))
+            self._bounds_in_args: tuple[np.ndarray, ...] | None = None
             self._build_step()
         else:
             opts = {"print_time": False, **{f"ipopt.{a}": b for a, b in s.ipopt_options.items()}}
@@ -226,8 +227,10 @@ class LMPC:
             if self.settings.backend == "rti":
                 a_w, a_p, *a_b = self._args
                 a_p[:] = p
-                for dst, src in zip(a_b, bounds, strict=True):
-                    dst[:] = src
+                if bounds is not self._bounds_in_args:  # the same tuple all along an edge
+                    for dst, src in zip(a_b, bounds, strict=True):
+                        dst[:] = src
+                    self._bounds_in_args = bounds
                 w = w0
                 for _ in range(iterations):
                     a_w[:] = w

@@ -50,10 +50,15 @@ class SafeSet:
         self.trajectories: list[StoredTrajectory] = []
         self._active: list[_Active] = []
         # the active trajectories stacked (one NN distance pass per step instead of one each)
-        self._bounds: list[tuple[int, int]] = []  # [start, end) of each in the stack
+        self._starts = np.zeros(0, dtype=np.intp)  # first row of each in the stack
+        self._lens = np.zeros(0, dtype=np.intp)  # rows of each
         self._nn = np.zeros((0, 4))
         self._states = np.zeros((0, 5))
         self._value = np.zeros(0)
+        # the distances scattered into one row per trajectory (padded with inf), so one
+        # argmin finds every trajectory's nearest point
+        self._by_traj = np.zeros((0, 0))
+        self._scatter = np.zeros(0, dtype=np.intp)
 
     def add(self, traj: StoredTrajectory) -> None:
         """SS^{r+1} = SS^r ∪ closed-loop trajectory r; keep the latest and the fastest."""
@@ -83,11 +88,17 @@ class SafeSet:
         while len(chosen) < n_traj:
             chosen.append(batch)
         self._active = [self._label(t, pad, soc_ref, alpha_hat, dt) for t in chosen[:n_traj]]
-        ends = np.cumsum([a.states.shape[0] for a in self._active]).tolist()
-        self._bounds = list(zip([0, *ends[:-1]], ends, strict=True))
+        lens = np.array([a.states.shape[0] for a in self._active], dtype=np.intp)
+        self._starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.intp)
+        self._lens = lens
         self._states = np.vstack([a.states for a in self._active])
         self._nn = np.ascontiguousarray(self._states[:, :4])
         self._value = np.concatenate([a.value for a in self._active])
+        width = int(lens.max())
+        self._by_traj = np.full((len(lens), width), np.inf)
+        self._scatter = np.concatenate(
+            [j * width + np.arange(n, dtype=np.intp) for j, n in enumerate(lens)]
+        )
 
     @staticmethod
     def _label(t: StoredTrajectory, pad: int, soc_ref: float, alpha: float, dt: float) -> _Active:
@@ -107,14 +118,21 @@ class SafeSet:
 
     def local(
         self, query: np.ndarray, points: int, weights: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """K = n_traj × points nearest consecutive points around the query (the terminal state
         predicted at the previous step): for each trajectory the nearest point, one before it
-        and points-2 after it. Returns (S (K, 5), V (K,), [(trajectory, index)] per column)."""
+        and points-2 after it. Returns (S (K, 5), V (K,), lo (n_traj,)): column c of S is
+        point lo[j] + c mod points of trajectory j = c // points (see :meth:`column`)."""
         d = ((self._nn - query[:4]) ** 2 * weights).sum(axis=1)
-        off = self._bounds
-        los = [min(max(int(d[a:b].argmin()) - 1, 0), b - a - points) for a, b in off]
-        starts = np.array([a + lo for (a, _), lo in zip(off, los, strict=True)])
-        rows = (starts[:, None] + np.arange(points)).ravel()
-        ids = [(j, lo + q) for j, lo in enumerate(los) for q in range(points)]
-        return self._states[rows], self._value[rows], ids
+        self._by_traj.flat[self._scatter] = d
+        # argmin takes the first of equal distances, as a per-trajectory argmin did
+        nearest = self._by_traj.argmin(axis=1)
+        lo = np.minimum(np.maximum(nearest - 1, 0), self._lens - points)
+        rows = ((self._starts + lo)[:, None] + np.arange(points)).ravel()
+        return self._states[rows], self._value[rows], lo
+
+    @staticmethod
+    def column(lo: np.ndarray, c: int, points: int) -> tuple[int, int]:
+        """(trajectory, index in it) of column c of :meth:`local`'s S."""
+        j, q = divmod(c, points)
+        return j, int(lo[j]) + q

@@ -9,7 +9,7 @@ what the controller predicts with. Inputs are clipped to U, v to [0, V_max], soc
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,14 +21,16 @@ class Plant:
     alpha: float
     constraints: Constraints
     dt: float = DT
+    _u_bounds: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.alpha) and self.alpha >= 0):
             raise ValueError(f"alpha: must be a finite rate >= 0, got {self.alpha}")
+        self._u_bounds = self.constraints.input_bounds()  # built once, used every step
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         c = self.constraints
-        u = np.clip(np.asarray(u, dtype=float), *c.input_bounds())
+        u = np.clip(np.asarray(u, dtype=float), *self._u_bounds)
         nxt = euler_step(np.asarray(x, dtype=float), u, self.alpha, self.dt)
         nxt[THETA] = wrap_angle(nxt[THETA])
         nxt[V] = min(max(nxt[V], 0.0), c.v_max)

@@ -35,4 +35,4 @@ def test_local_selection_equals_the_per_trajectory_reference() -> None:
         q = np.array([z, 0.05, 0.0, 1.0, 50.0])
         got, ref = ss.local(q, 4, weights), _local_reference(ss, q, 4, weights)
         assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
-        assert got[2] == ref[2]
+        assert [SafeSet.column(got[2], c, 4) for c in range(got[0].shape[0])] == ref[2]
