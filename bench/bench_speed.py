@@ -103,7 +103,7 @@ def compare(a: RunResult, b: RunResult) -> dict[str, object]:
         "executed times differing": int(np.sum(np.abs(ta - tb) > 1e-9))
         if ta.size == tb.size
         else "counts differ",
-        "largest visit SOC difference": soc,
+        "largest visit SOC difference": f"{soc:.4f}",
     }
 
 
