@@ -17,7 +17,10 @@ the resampled states initialise the safe set with V = steps-to-go.
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -42,6 +45,31 @@ def raise_if_interrupted(stats: dict) -> None:
     """
     if stats.get("return_status") == "NonIpopt_Exception_Thrown":
         raise KeyboardInterrupt("interrupted during an IPOPT solve")
+
+
+def call_keeping_ctrl_c(solver: Callable[..., dict], **args: object) -> dict:
+    """``solver(**args)``, re-raising a Ctrl-C that arrived during the call.
+
+    CasADi's interrupt check runs Python's SIGINT handler inside the solve; the
+    KeyboardInterrupt it raises there is printed and dropped by fatrop, which carries on
+    (measured: a loop of solves kept running). So while the solve runs, a Ctrl-C is only
+    noted, and raised once it returns. Only where Python's own Ctrl-C is in force, and only
+    in the main thread (the only one that receives signals); elsewhere a plain call.
+    """
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        return solver(**args)
+    pressed: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: pressed.append(signum))
+    try:
+        out = solver(**args)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if pressed:
+        raise KeyboardInterrupt("interrupted during a batch solve")
+    return out
 
 
 def analytic_min_time(distance: float, v_max: float, a_max: float) -> float:
@@ -237,7 +265,12 @@ class BatchOCP:
         sol = None
         for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
-            out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            if s.batch_solver == "fatrop":  # IPOPT reports a Ctrl-C in its stats, fatrop not
+                out = call_keeping_ctrl_c(
+                    solver, x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+                )
+            else:
+                out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             stats = solver.stats()
             raise_if_interrupted(stats)
             if stats["success"]:

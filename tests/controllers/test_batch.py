@@ -3,6 +3,7 @@ import signal
 import threading
 import time
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -106,7 +107,7 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
     # solve, where CasADi swallowed it (a warning, a "failed" solve, a retry without the SOC
     # row) instead of stopping the program.
     slow = {"print_level": 0, "tol": 1e-30, "max_iter": 3000, "acceptable_iter": 0}
-    b = BatchOCP(Level0Settings(ipopt_options=slow))
+    b = BatchOCP(Level0Settings(batch_solver="ipopt", ipopt_options=slow))
     x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
     b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
@@ -122,6 +123,35 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
         timer.cancel()
         signal.signal(signal.SIGINT, before)
     assert time.perf_counter() - t0 < 3.0  # the first solve alone runs ~4 s
+
+
+def test_ctrl_c_during_a_fatrop_solve_interrupts_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    # fatrop prints the KeyboardInterrupt raised inside its solve and carries on, so a
+    # Ctrl-C was lost. An unreachable tolerance, with fatrop's "acceptable" exit switched off,
+    # keeps this solve iterating for ~25 s.
+    nlpsol = ca.nlpsol
+
+    def never_acceptable(name: str, plugin: str, nlp: dict, opts: dict) -> ca.Function:
+        if plugin == "fatrop":
+            opts = {**opts, "fatrop.acceptable_iter": 100_000}
+        return nlpsol(name, plugin, nlp, opts)
+
+    monkeypatch.setattr(ca, "nlpsol", never_acceptable)
+    slow = {"print_level": 0, "tol": 1e-30, "max_iter": 20_000}
+    b = BatchOCP(Level0Settings(batch_solver="fatrop", ipopt_options=slow))
+    x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
+    b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # see the IPOPT test
+    t0 = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            b.solve(x0, 60.0, 6.0, 0.3, 50.0)
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, before)
+    assert time.perf_counter() - t0 < 10.0  # raised when that solve returned, not after both
 
 
 @pytest.mark.parametrize(
