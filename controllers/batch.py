@@ -21,6 +21,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -34,7 +35,7 @@ _RESAMPLE_PATH_TOL = 0.02  # m of path: how far below SOC_ref (× α̂) still co
 _IPOPT_VIOL_TOL = {"constr_viol_tol": 1e-4, "acceptable_constr_viol_tol": 1e-2}
 
 
-def raise_if_interrupted(stats: dict) -> None:
+def raise_if_interrupted(stats: dict[str, Any]) -> None:
     """Re-raise a Ctrl-C that IPOPT swallowed.
 
     CasADi polls for SIGINT while IPOPT runs and turns it into an exception inside the
@@ -47,7 +48,7 @@ def raise_if_interrupted(stats: dict) -> None:
         raise KeyboardInterrupt("interrupted during an IPOPT solve")
 
 
-def call_keeping_ctrl_c(solver: Callable[..., dict], **args: object) -> dict:
+def call_keeping_ctrl_c(solver: Callable[..., dict[str, Any]], **args: object) -> dict[str, Any]:
     """``solver(**args)``, re-raising a Ctrl-C that arrived during the call.
 
     CasADi's interrupt check runs Python's SIGINT handler inside the solve; the
@@ -172,7 +173,7 @@ class BatchOCP:
         }
         # IPOPT's tolerance and iteration cap, so the two back ends compare like for like
         ip = self.settings.ipopt_options
-        opts = {
+        opts: dict[str, Any] = {
             "print_time": False,
             "structure_detection": "auto",
             "equality": eq,
@@ -210,7 +211,9 @@ class BatchOCP:
                 return m
         return s.batch_intervals[-1]
 
-    def _guess(self, x0: np.ndarray, length: float, v_max: float, m: int):
+    def _guess(
+        self, x0: np.ndarray, length: float, v_max: float, m: int
+    ) -> tuple[float, np.ndarray, np.ndarray]:
         """Turn on the spot towards the goal, then the straight bang-bang profile."""
         s = self.settings
         dz, dy = length - x0[0], -x0[1]
@@ -240,7 +243,7 @@ class BatchOCP:
         alpha_hat: float,
         soc_ref: float,
         time_budget: float | None = None,
-    ) -> dict:
+    ) -> dict[str, Any]:
         """Solve in the edge frame; returns plain arrays on the dt grid and the status flags."""
         s = self.settings
         cons = Constraints(v_max, s.a_max, s.delta_max)

@@ -95,7 +95,8 @@ class DecisionMaker0:
             raise ValueError(f"soc_ref: must be in [0, 100], got {soc_ref}")
         if time_budget is not None and not time_budget > 0:
             raise ValueError(f"time_budget: must be positive or None, got {time_budget}")
-        frame = EdgeFrame(tuple(origin) if origin is not None else (start[0], start[1]), goal)
+        at = (float(origin[0]), float(origin[1])) if origin is not None else (start[0], start[1])
+        frame = EdgeFrame(at, goal)
         x0 = frame.to_edge(start)
         x0[V] = min(max(x0[V], 0.0), v_max)
         r = self.batch.solve(x0, frame.length, v_max, alpha_hat, soc_ref, time_budget)
@@ -175,7 +176,7 @@ class DecisionMaker0:
         iters = s.rti_first_iterations if k == 0 else s.rti_iterations
         t0 = time.perf_counter()
         if k in self.fail_steps:  # test hook: treat this step's solve as failed
-            ok, w, xp = False, self._w, None
+            ok, w, xp = False, self._w, np.empty((0, NX))
         else:
             w, xp, ok = self.lmpc.solve(self._w, p, self._bounds, iters)
         self.solve_ms.append((time.perf_counter() - t0) * 1e3)
@@ -188,7 +189,9 @@ class DecisionMaker0:
         self._k += 1
         return u, plan
 
-    def _accept(self, k, w, xp, lo) -> tuple[np.ndarray, Plan0]:
+    def _accept(
+        self, k: int, w: np.ndarray, xp: np.ndarray, lo: np.ndarray
+    ) -> tuple[np.ndarray, Plan0]:
         n, kk = self.lmpc.n, self.lmpc.k
         lam = w[2 * n : 2 * n + kk]
         traj_id, idx = SafeSet.column(lo, int(np.argmax(lam)), self.settings.ss_points)
@@ -205,7 +208,15 @@ class DecisionMaker0:
         self._query = xp[-1]
         return u[0].copy(), plan
 
-    def _plan(self, k, source, head_u, head_x, traj_id, idx) -> Plan0:
+    def _plan(
+        self,
+        k: int,
+        source: str,
+        head_u: np.ndarray,
+        head_x: np.ndarray,
+        traj_id: int,
+        idx: int,
+    ) -> Plan0:
         a = self._ss.active[traj_id]
         n_steps = int(a.value[idx])
         tail_x = a.states[idx : idx + n_steps + 1]
@@ -227,7 +238,7 @@ class DecisionMaker0:
 
     def _head_arrival(self, head_x: np.ndarray, tail_steps: int) -> int:
         """Steps from now to arrival: inside the head if it already reaches the node."""
-        n = head_x.shape[0] - 1
+        n = int(head_x.shape[0]) - 1
         if tail_steps > 0:
             return n + tail_steps
         s = self.settings

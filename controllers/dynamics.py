@@ -89,7 +89,8 @@ class Constraints:
 
     def clip_input(self, u: np.ndarray) -> np.ndarray:
         lo, hi = self.input_bounds()
-        return np.clip(u, lo, hi)
+        clipped: np.ndarray = np.clip(u, lo, hi)
+        return clipped
 
 
 def wrap_angle(theta: Any) -> Any:

@@ -41,6 +41,8 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from collections.abc import Iterator
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -51,7 +53,7 @@ from controllers.settings import Level0Settings
 
 
 @contextlib.contextmanager
-def _quiet():
+def _quiet() -> Iterator[None]:
     """Silence the C-level stdout while qpOASES prints its licence banner."""
     sys.stdout.flush()
     saved = os.dup(1)
@@ -156,10 +158,11 @@ class LMPC:
         self._buf = None
         if self.settings.qp_solver == "qpoases":
             self._buf, self._eval = self._step.buffer()
+            # (CasADi's stubs list the byte size that its SWIG typemap takes from the buffer)
             for i, a in enumerate(self._args):
-                self._buf.set_arg(i, memoryview(a))
-            self._buf.set_res(0, memoryview(self._w_out))
-            self._buf.set_res(1, memoryview(self._x_out))
+                self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+            self._buf.set_res(0, memoryview(self._w_out))  # type: ignore[call-arg, arg-type]
+            self._buf.set_res(1, memoryview(self._x_out))  # type: ignore[call-arg, arg-type]
         self.rebuilds = getattr(self, "rebuilds", -1) + 1
         self._fresh = True  # qpOASES prints its banner at the first call
 
@@ -176,7 +179,7 @@ class LMPC:
         if self.settings.backend == "rti":
             self._build_step()
 
-    def _qp_options(self) -> dict:
+    def _qp_options(self) -> dict[str, Any]:
         s = self.settings
         if s.qp_solver == "qpoases":
             # the Gauss-Newton Hessian is positive definite (regularised), so qpOASES's
@@ -201,7 +204,9 @@ class LMPC:
         return lbg, ubg, lbw, ubw
 
     @staticmethod
-    def params(x0: np.ndarray, alpha: float, ss: np.ndarray, val: np.ndarray, length: float):
+    def params(
+        x0: np.ndarray, alpha: float, ss: np.ndarray, val: np.ndarray, length: float
+    ) -> np.ndarray:
         return np.concatenate([x0, [alpha], ss.ravel(order="F"), val, [length]])
 
     def _rti_iteration(self) -> str | None:

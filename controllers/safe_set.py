@@ -28,7 +28,7 @@ class StoredTrajectory:
 
     @property
     def steps(self) -> int:
-        return self.inputs.shape[0]
+        return int(self.inputs.shape[0])
 
 
 @dataclass(slots=True)

@@ -127,7 +127,7 @@ class Level0Settings(BaseModel):
         8, ge=1, le=50, description="SQP iterations at the first step of an edge (cold start)."
     )
     ipopt_options: dict[str, IpoptValue] = Field(
-        default_factory=lambda: {"print_level": 0, "tol": 1e-6, "max_iter": 200},
+        default_factory=lambda: dict[str, IpoptValue](print_level=0, tol=1e-6, max_iter=200),
         description="Options passed to IPOPT (as 'ipopt.<name>') for the batch OCP and LMPC; "
         "checked by IPOPT when the settings are validated (unknown names, bad values).",
     )

@@ -58,7 +58,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -199,6 +199,10 @@ def distribute_charge(
     return tuple(out)
 
 
+# [t, E, h, node, parent label or None, alive, t + f(E), t + E/r] (see _Served)
+Label = list[Any]
+
+
 @dataclass(eq=False)
 class _Served:
     """The labels of one served set S after its moves to chargers, in visiting order
@@ -209,12 +213,12 @@ class _Served:
     ``alive`` is cleared when a later label in the bucket dominates it.
     """
 
-    labels: list[list]
+    labels: list[Label]
     # Where S stands in its layer's visiting order. The layer-by-layer search creates S at
     # its first candidate: (the key of the set it came from, the index there of the label
     # it came from, the rank of the customer added) orders the creations lexicographically.
     key: tuple[int, ...]
-    home: list[list]  # the labels that can close the tour at the depot, in order,
+    home: list[Label]  # the labels that can close the tour at the depot, in order,
     home_time: list[float]  # with their tour times
 
 
@@ -228,7 +232,7 @@ _Lattice = dict[int, _Served | None]
 _LATTICES: list[tuple[weakref.ref[ProblemData], tuple[int, float, float], _Lattice]] = []
 _LATTICES_KEPT = 2
 _LATTICE_MAX_SETS = 20_000  # ~10x a plan's; a problem planned again and again starts afresh
-_MISSING = object()
+_MISSING: Any = object()  # a set not built yet (None: built, unreachable)
 BEAM_WIDTH = 16  # sets per layer of the search past its work budget (see route_group)
 
 
@@ -302,7 +306,7 @@ def route_group(
     home_t, home_e = time_to[depot], energy_to[depot]  # 0 from the depot (diagonal)
 
     # f(E) = max(0, E − B0)/r is written out inline below: it runs ~10^5 times per group.
-    def served(labels: list[list], key: tuple[int, ...]) -> _Served:
+    def served(labels: list[Label], key: tuple[int, ...]) -> _Served:
         home, home_time = [], []
         for lab in labels:
             t, e, h, v, _, _, _, _ = lab
@@ -315,12 +319,12 @@ def route_group(
                     home_time.append(cost)
         return _Served(labels, key, home, home_time)
 
-    def fill(src: _Served, w: int) -> tuple[int, list[list]]:
+    def fill(src: _Served, w: int) -> tuple[int, list[Label]]:
         """Bucket (S + w, w): the labels of ``src`` (served set S) moved on to customer w,
         inserted in order; and the index of the label that gave its first (-1: empty)."""
         lr, lt, le = lbr[w] - EPS, lbt[w], lbe[w]
         tcol, ecol = time_to[w], energy_to[w]
-        bucket: list[list] = []
+        bucket: list[Label] = []
         first = -1
         for k, lab in enumerate(src.labels):
             t, e, h, v, _, _, _, _ = lab
@@ -362,7 +366,8 @@ def route_group(
         srcs = []
         for b, w in bits:
             if mask & b and (mask ^ b) in layer:
-                src = (of or {}).get(mask ^ b) or sets[mask ^ b]
+                # a set in ``layer`` was reached, so it is not None
+                src = cast(_Served, (of or {}).get(mask ^ b) or sets[mask ^ b])
                 first, bucket = fill(src, w)
                 if bucket:
                     srcs.append((src.key, first, rank[w], w, bucket))
@@ -392,7 +397,7 @@ def route_group(
     while layers:
         layer = layers[-1]
         if not cut:  # a cut layer's labels were counted set by set
-            work += sum(len(sets[m].labels) for m in layer)  # type: ignore[union-attr]
+            work += sum(len(cast(_Served, sets[m]).labels) for m in layer)
         if len(layers) > n or cut:
             break
         here = set(layer)
@@ -405,7 +410,7 @@ def route_group(
             if entry is not None:
                 nxt.append(m)
                 if budget is not None:
-                    ahead += len(entry.labels)  # type: ignore[union-attr]
+                    ahead += len(entry.labels)
                     if budget.exceeded(ahead):
                         cut, work = True, ahead
                         break
@@ -440,7 +445,7 @@ def route_group(
             layers.append(front)
     # Best: the deepest layer that can close the tour; in it, the first best label in
     # visiting order (a later one must beat it by more than EPS).
-    best: list | None = None
+    best: Label | None = None
     for layer in reversed(layers):
         closing = sorted(
             (x for x in (beam.get(m) or sets[m] for m in layer) if x is not None and x.home),
@@ -457,10 +462,10 @@ def route_group(
         nodes = (s,) if s == depot else (s, depot)
         return Route(nodes, (0.0,) * len(nodes), (), float("inf"), False, work, not cut)
     path: list[int] = []
-    lab: list | None = best
-    while lab is not None:
-        path.append(lab[3])
-        lab = lab[4]
+    step: Label | None = best
+    while step is not None:
+        path.append(step[3])
+        step = step[4]
     path.reverse()
     if path[-1] != depot:
         path.append(depot)
@@ -471,7 +476,7 @@ def route_group(
 
 
 def _close(
-    buckets: dict[int, list[list]],
+    buckets: dict[int, list[Label]],
     to_ch: dict[int, tuple[tuple[int, float, float, float, float], ...]],
     b0: float,
     inv_r: float,
