@@ -102,15 +102,15 @@ def test_a_failed_solve_of_a_long_slow_edge_still_plans_onto_the_node() -> None:
     assert r["states"].shape[0] - 1 == pytest.approx(10 * analytic_min_time(240, 0.5, 5.0), abs=2)
 
 
-def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
-    # An unreachable tolerance keeps IPOPT iterating for seconds: the SIGINT lands inside the
-    # solve, where CasADi swallowed it (a warning, a "failed" solve, a retry without the SOC
-    # row) instead of stopping the program.
-    slow = {"print_level": 0, "tol": 1e-30, "max_iter": 3000, "acceptable_iter": 0}
-    b = BatchOCP(Level0Settings(batch_solver="ipopt", ipopt_options=slow))
-    x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
+_TURNING_START = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
+
+
+def _seconds_until_ctrl_c_stops(b: BatchOCP, after: float) -> float:
+    """Send SIGINT ``after`` s into a batch solve of a turning start; assert it raises
+    KeyboardInterrupt and return how long the solve ran."""
+    x0 = _TURNING_START
     b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
-    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer = threading.Timer(after, os.kill, (os.getpid(), signal.SIGINT))
     # Python leaves SIGINT ignored when it started ignored (a job a non-interactive shell put
     # in the background, as CI may run the suite): give it Python's Ctrl-C for this test
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -122,7 +122,16 @@ def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
     finally:
         timer.cancel()
         signal.signal(signal.SIGINT, before)
-    assert time.perf_counter() - t0 < 3.0  # the first solve alone runs ~4 s
+    return time.perf_counter() - t0
+
+
+def test_ctrl_c_during_an_ipopt_solve_interrupts_it() -> None:
+    # An unreachable tolerance keeps IPOPT iterating for seconds: the SIGINT lands inside the
+    # solve, where CasADi swallowed it (a warning, a "failed" solve, a retry without the SOC
+    # row) instead of stopping the program.
+    slow = {"print_level": 0, "tol": 1e-30, "max_iter": 3000, "acceptable_iter": 0}
+    b = BatchOCP(Level0Settings(batch_solver="ipopt", ipopt_options=slow))
+    assert _seconds_until_ctrl_c_stops(b, 0.5) < 3.0  # the first solve alone runs ~4 s
 
 
 def test_ctrl_c_during_a_fatrop_solve_interrupts_it(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -139,19 +148,8 @@ def test_ctrl_c_during_a_fatrop_solve_interrupts_it(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(ca, "nlpsol", never_acceptable)
     slow = {"print_level": 0, "tol": 1e-30, "max_iter": 20_000}
     b = BatchOCP(Level0Settings(batch_solver="fatrop", ipopt_options=slow))
-    x0 = np.array([0.0, 0.0, 2.5, 0.0, 100.0])
-    b._solver(b.intervals_for(b._guess(x0, 60.0, 6.0, 2)[0]))  # build it before the clock
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
-    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # see the IPOPT test
-    t0 = time.perf_counter()
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            b.solve(x0, 60.0, 6.0, 0.3, 50.0)
-    finally:
-        timer.cancel()
-        signal.signal(signal.SIGINT, before)
-    assert time.perf_counter() - t0 < 10.0  # raised when that solve returned, not after both
+    # raised when the interrupted solve returned, not after it and its retry
+    assert _seconds_until_ctrl_c_stops(b, 0.3) < 10.0
 
 
 @pytest.mark.parametrize(
