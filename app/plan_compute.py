@@ -7,7 +7,7 @@ import time
 from typing import Any
 
 from app.errors import InvalidInput
-from app.schemas.plan import PlannedVehicle, PlanRequest, PlanResponse, PlanStop
+from app.schemas.plan import PlannedVehicle, PlanRequest, PlanResponse
 from planners.dm1 import DecisionMaker1
 from planners.problem import ProblemData
 from planners.routing import work_budget
@@ -53,22 +53,7 @@ def compute(body: dict[str, Any], level1: dict[str, Any], labels: int, seconds: 
         fleet = DecisionMaker1(Level1Settings(**level1)).plan(problem)
     dt = time.perf_counter() - t0
     return PlanResponse(
-        plans=[
-            PlannedVehicle(
-                vehicle=p.vehicle,
-                stops=[
-                    PlanStop(
-                        node=s.node, soc_ref=s.soc_ref, k_ref=s.k_ref, charge_time=s.charge_time
-                    )
-                    for s in p.stops
-                ],
-                served=list(p.served),
-                feasible=p.feasible,
-                tour_time=p.tour_time,
-                min_soc=p.min_soc,
-            )
-            for p in fleet.plans
-        ],
+        plans=[PlannedVehicle.model_validate(p) for p in fleet.plans],
         unserved=list(fleet.unserved),
         unservable=list(fleet.unservable),
         n_served=fleet.n_served,

@@ -1,40 +1,79 @@
-"""Plain-data results of an engine run, independent of any service.
+"""The typed result model of an engine run, independent of any service.
 
-Everything here is dataclasses of floats, ints, strings and numpy arrays; ``to_dict`` turns
-a :class:`RunResult` into JSON-serialisable data (arrays become lists), the one function the
-CLI, the figures and a future service use to store or ship a run.
+The records are plain dataclasses of floats, ints, strings and numpy arrays, cheap to build
+in the hot loops; their annotations are the one schema. :func:`plain` serialises any of them
+through pydantic (numpy to lists and numbers, NaN/inf to null, properties marked
+``computed_field`` included): results.json, the database's JSON columns and the API all
+take their data from it, so a field added to a record appears in each.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field, PlainSerializer, PlainValidator, TypeAdapter, computed_field
 
-from planners.signals import EdgeBounds
+from planners.signals import EdgeBounds, Stop
+
+# A numpy array in a record: serialised as a (nested) list; its NaN/inf become null with the
+# rest of the record's floats in pydantic's JSON mode (the one place they do)
+Array = Annotated[np.ndarray, PlainValidator(np.asarray), PlainSerializer(lambda a: a.tolist())]
+
+
+@functools.cache
+def _adapter(tp: Any) -> TypeAdapter[Any]:
+    return TypeAdapter(tp)
+
+
+def plain(obj: Any, tp: Any = None) -> Any:
+    """``obj`` (a record, or a value of type ``tp``) as JSON data: NaN/inf become null."""
+    return json.loads(_adapter(type(obj) if tp is None else tp).dump_json(obj))
 
 
 @dataclass
 class PlanRecord:
-    """One π1,i the vehicle received: at the day start or as a re-plan, with its cause."""
+    """One π1,i the vehicle received: at the day start or as a re-plan, with its cause.
+
+    Written to results.json by column (nodes, soc_ref, k_ref, charge_time), stored and served
+    by stop.
+    """
 
     time: float  # s since the start of the day
     cause: str  # "day start" or the divergence reasons
-    nodes: list[int]
-    soc_ref: list[float]
-    k_ref: list[float]
-    charge_time: list[float]
+    stops: Annotated[tuple[Stop, ...], Field(exclude=True)]
     served: list[int]  # customers the plan serves
     feasible: bool
 
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def nodes(self) -> list[int]:
+        return [s.node for s in self.stops]
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def soc_ref(self) -> list[float]:
+        return [s.soc_ref for s in self.stops]
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def k_ref(self) -> list[float]:
+        return [s.k_ref for s in self.stops]
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def charge_time(self) -> list[float]:
+        return [s.charge_time for s in self.stops]
+
+    @computed_field  # type: ignore[prop-decorator]
     @property
     def min_soc(self) -> float:
-        return min(self.soc_ref) if self.soc_ref else math.nan
+        return min(self.soc_ref) if self.stops else math.nan
 
 
 @dataclass
@@ -72,8 +111,8 @@ class Traversal:
     restarts: int  # Level 0 re-plans of this edge after stalling off the node
     trace_start: int  # index into the vehicle-day trace where this traversal starts
     trace_end: int
-    plan_t: np.ndarray  # the batch plan on the dt grid (time since departure) ...
-    plan_soc: np.ndarray  # ... and its SOC: π0 at departure, for Fig. 5
+    plan_t: Array  # the batch plan on the dt grid (time since departure) ...
+    plan_soc: Array  # ... and its SOC: π0 at departure, for Fig. 5
     # speed on reaching the node (≤ stop_speed), which DM0's safe set keeps; the trace then
     # shows the vehicle at rest there. None: not arrived
     arrival_speed: float | None = None
@@ -90,18 +129,18 @@ class Trace:
     name the edge being driven (-1 when not driving).
     """
 
-    t: np.ndarray
-    z: np.ndarray
-    y: np.ndarray
-    theta: np.ndarray
-    v: np.ndarray
-    soc: np.ndarray
-    a: np.ndarray
-    delta: np.ndarray
-    edge_from: np.ndarray
-    edge_to: np.ndarray
-    pi0_arrival_time: np.ndarray  # per step: π0's predicted arrival time at the next node
-    pi0_arrival_soc: np.ndarray  # ... and its predicted arrival SOC
+    t: Array
+    z: Array
+    y: Array
+    theta: Array
+    v: Array
+    soc: Array
+    a: Array
+    delta: Array
+    edge_from: Array
+    edge_to: Array
+    pi0_arrival_time: Array  # per step: π0's predicted arrival time at the next node
+    pi0_arrival_soc: Array  # ... and its predicted arrival SOC
 
 
 @dataclass
@@ -123,10 +162,12 @@ class VehicleDay:
     divergences: list[str]  # every divergence SA1 reported (also in mode `never`)
     trace: Trace | None
 
+    @computed_field  # type: ignore[prop-decorator]
     @property
     def failed(self) -> bool:
         return self.stranded or self.late or not self.returned
 
+    @computed_field  # type: ignore[prop-decorator]
     @property
     def replans(self) -> int:
         return len(self.plans) - 1
@@ -206,10 +247,12 @@ class Timing:
     control_steps: int = 0
     simulated_vehicle_s: float = 0.0
 
+    @computed_field  # type: ignore[prop-decorator]
     @property
     def engine_s(self) -> float:
         return max(self.wall_s - self.level0_s - self.level1_s - self.plant_s, 0.0)
 
+    @computed_field  # type: ignore[prop-decorator]
     @property
     def real_time_factor(self) -> float:
         return self.simulated_vehicle_s / self.wall_s if self.wall_s > 0 else math.nan
@@ -217,7 +260,7 @@ class Timing:
 
 @dataclass
 class WorldInfo:
-    positions: np.ndarray
+    positions: Array
     kinds: list[str]
     seed: int
 
@@ -243,29 +286,9 @@ class RunResult:
         return next((d.day for d in self.days if d.failures), None)
 
 
-def _plain(x: Any) -> Any:
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        out = {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
-        for name in ("failed", "replans", "min_soc", "engine_s", "real_time_factor"):
-            if hasattr(type(x), name) and isinstance(getattr(type(x), name), property):
-                out[name] = _plain(getattr(x, name))
-        return out
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return _plain(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None  # JSON has no NaN/inf
-    return x
-
-
 def to_dict(result: RunResult) -> dict[str, Any]:
-    """The whole run as JSON-serialisable plain data (NaN/inf become null)."""
-    d = _plain(result)
+    """The whole run as JSON data (NaN/inf become null), with its summary."""
+    d: dict[str, Any] = plain(result)
     d["summary"] = {
         "served_per_day": result.served_per_day(),
         "planned_per_day": result.planned_per_day(),

@@ -58,16 +58,7 @@ def whole_edge_estimate(
 
 
 def plan_record(plan: VehiclePlan, t: float, cause: str) -> PlanRecord:
-    return PlanRecord(
-        time=t,
-        cause=cause,
-        nodes=[s.node for s in plan.stops],
-        soc_ref=[s.soc_ref for s in plan.stops],
-        k_ref=[s.k_ref for s in plan.stops],
-        charge_time=[s.charge_time for s in plan.stops],
-        served=list(plan.served),
-        feasible=plan.feasible,
-    )
+    return PlanRecord(t, cause, plan.stops, list(plan.served), plan.feasible)
 
 
 @dataclass

@@ -7,10 +7,9 @@ a crash loses at most the day in progress. It only takes the engine's plain-data
 
 from __future__ import annotations
 
+import dataclasses
 import io
-import math
 from collections.abc import Iterable
-from typing import Any
 
 import numpy as np
 from sqlalchemy import select
@@ -27,30 +26,14 @@ from app.db.models import (
     VehicleDayRow,
 )
 from planners.sa1 import edge_key
-from sim.results import DayResult, EdgeDayBounds, Trace, Traversal, VehicleDay
+from sim.results import DayResult, EdgeDayBounds, Trace, Traversal, VehicleDay, plain
 
-TRACE_FIELDS = (
-    "t",
-    "z",
-    "y",
-    "theta",
-    "v",
-    "soc",
-    "a",
-    "delta",
-    "edge_from",
-    "edge_to",
-    "pi0_arrival_time",
-    "pi0_arrival_soc",
-)
+TRACE_FIELDS = tuple(f.name for f in dataclasses.fields(Trace))  # the stored columns
 
 
-def finite(x: float | None) -> float | None:
-    """JSON has no NaN/inf: they are stored and served as null."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
+def _null(x: float | None) -> float | None:
+    """A float column's value: NaN/inf stored as null, as in the JSON columns."""
+    return plain(x, float | None)
 
 
 def pack_trace(trace: Trace) -> bytes:
@@ -64,31 +47,6 @@ def unpack_trace(data: bytes) -> dict[str, np.ndarray]:
         return {f: z[f] for f in z.files}
 
 
-def _traversal(tr: Traversal) -> dict[str, Any]:
-    return {
-        "from_node": tr.from_node,
-        "to_node": tr.to_node,
-        "depart_time": tr.depart_time,
-        "alpha_true": tr.alpha_true,
-        "alpha_hat": tr.alpha_hat,
-        "soc_ref": tr.soc_ref,
-        "planned_time": finite(tr.planned_time),
-        "planned_energy": finite(tr.planned_energy),
-        "executed_time": tr.executed_time,
-        "executed_energy": tr.executed_energy,
-        "arrived": tr.arrived,
-        "deadline_violated": tr.deadline_violated,
-        "soc_violated": tr.soc_violated,
-        "soc_relaxed": tr.soc_relaxed,
-        "fallbacks": tr.fallbacks,
-        "trace_start": tr.trace_start,
-        "trace_end": tr.trace_end,
-        "plan_t": [float(x) for x in tr.plan_t],
-        "plan_soc": [finite(x) for x in tr.plan_soc],
-        "arrival_speed": tr.arrival_speed,
-    }
-
-
 def observations_of_day(result: DayResult) -> list[tuple[VehicleDay, Traversal]]:
     """ô1 of the day in the order SA1 saw them: arrived traversals by arrival time."""
     obs = [(v, tr) for v in result.vehicles for tr in v.traversals if tr.arrived]
@@ -100,14 +58,9 @@ def _events(run_id: int, result: DayResult) -> list[EventRow]:
     timed: list[tuple[float, int, EventRow]] = []
     for v in result.vehicles:
         for vis in v.visits[1:]:
-            data = {
-                "vehicle": v.vehicle,
-                "node": vis.node,
-                "t": vis.time,
-                "soc": finite(vis.soc),
-                "planned_soc": finite(vis.planned_soc),
-                "planned_time": finite(vis.planned_time),
-            }
+            x = plain(vis)
+            data = {"vehicle": v.vehicle, "node": x["node"], "t": x["time"]}
+            data |= {k: x[k] for k in ("soc", "planned_soc", "planned_time")}
             timed.append(
                 (vis.time, 0, EventRow(run_id=run_id, kind="arrival", day=result.day, data=data))
             )
@@ -141,8 +94,8 @@ def day_row(run_id: int, result: DayResult, wall_s: float) -> DayRow:
         failures=result.failures,
         stranded=result.stranded,
         replans=sum(v.replans for v in result.vehicles),
-        min_soc_planned=finite(min((v.min_soc_planned for v in result.vehicles), default=None)),
-        min_soc_actual=finite(min((v.min_soc_actual for v in result.vehicles), default=None)),
+        min_soc_planned=_null(min((v.min_soc_planned for v in result.vehicles), default=None)),
+        min_soc_actual=_null(min((v.min_soc_actual for v in result.vehicles), default=None)),
         unserved=list(result.unserved),
         unservable=list(result.unservable),
         planning_s=result.planning_s,
@@ -172,24 +125,14 @@ def store_day(
                 vehicle=v.vehicle,
                 customers_planned=v.customers_planned,
                 customers_served=v.customers_served,
-                min_soc_planned=finite(v.min_soc_planned),
-                min_soc_actual=finite(v.min_soc_actual),
+                min_soc_planned=_null(v.min_soc_planned),
+                min_soc_actual=_null(v.min_soc_actual),
                 stranded=v.stranded,
                 late=v.late,
                 returned=v.returned,
                 failed=v.failed,
                 end_time=v.end_time,
-                visits=[
-                    {
-                        "node": x.node,
-                        "planned_soc": finite(x.planned_soc),
-                        "planned_time": finite(x.planned_time),
-                        "soc": finite(x.soc),
-                        "time": x.time,
-                        "charge_time": x.charge_time,
-                    }
-                    for x in v.visits
-                ],
+                visits=[plain(x) for x in v.visits],
                 divergences=list(v.divergences),
             )
         )
@@ -204,12 +147,7 @@ def store_day(
                 feasible=p.feasible,
                 served=list(p.served),
             )
-            row.stops = [
-                PlanStopRow(seq=k, node=n, soc_ref=s, k_ref=t, charge_time=c)
-                for k, (n, s, t, c) in enumerate(
-                    zip(p.nodes, p.soc_ref, p.k_ref, p.charge_time, strict=True)
-                )
-            ]
+            row.stops = [PlanStopRow(seq=k, **plain(s)) for k, s in enumerate(p.stops)]
             session.add(row)
         session.add(
             TraceRow(
@@ -218,7 +156,7 @@ def store_day(
                 vehicle=v.vehicle,
                 n_steps=0 if v.trace is None else len(v.trace.t),
                 data=None if v.trace is None else pack_trace(v.trace),
-                traversals=[_traversal(tr) for tr in v.traversals],
+                traversals=[plain(tr) for tr in v.traversals],
             )
         )
     for v, tr in observations_of_day(result):

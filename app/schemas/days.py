@@ -1,11 +1,20 @@
-"""Wire schemas of days, plans and visits."""
+"""Wire schemas of days, plans and visits, read from the stored rows (``from_attributes``).
+
+What they hold is :mod:`sim.results`' records as the store wrote them (``app.db.store``);
+``tests/app/test_results_parity.py`` checks, field by field, that they serve what
+results.json has.
+"""
 
 from __future__ import annotations
 
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict
+
+FROM_ROWS = ConfigDict(from_attributes=True)
 
 
 class VehicleSummary(BaseModel):
+    model_config = FROM_ROWS
+
     vehicle: int
     customers_planned: int
     customers_served: int
@@ -15,12 +24,14 @@ class VehicleSummary(BaseModel):
     late: bool
     returned: bool
     failed: bool
-    replans: int
+    replans: int = 0  # not a column: counted from the day's plans
     end_time: float
 
 
 class DaySummary(BaseModel):
     """One row of the CLI's table: served per vehicle, min SOC planned/actual, failures."""
+
+    model_config = FROM_ROWS
 
     day: int
     customers_planned: int
@@ -34,10 +45,14 @@ class DaySummary(BaseModel):
     unservable: list[int]
     planning_s: float
     wall_s: float
-    vehicles: list[VehicleSummary]
+    vehicles: list[VehicleSummary] = []
 
 
 class StopOut(BaseModel):
+    """One row of π1,i (``planners.signals.Stop``), on every route that serves plans."""
+
+    model_config = FROM_ROWS
+
     node: int
     soc_ref: float
     k_ref: float
@@ -46,6 +61,8 @@ class StopOut(BaseModel):
 
 class PlanOut(BaseModel):
     """π1,i: ``seq`` 0 is the day-start plan, later ones re-plans with their cause."""
+
+    model_config = FROM_ROWS
 
     seq: int
     time: float

@@ -7,6 +7,7 @@ from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.schemas.days import StopOut
 from app.schemas.types import Count
 
 # Strict at the edge: true is no count, "3" no number, Infinity no time (a 422 each)
@@ -71,16 +72,13 @@ class PlanRequest(BaseModel):
         return json.dumps(self.settings)
 
 
-class PlanStop(BaseModel):
-    node: int
-    soc_ref: float
-    k_ref: float
-    charge_time: float
-
-
 class PlannedVehicle(BaseModel):
+    """π1,i as DM1 returned it (``planners.signals.VehiclePlan``, read by attribute)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
     vehicle: int
-    stops: list[PlanStop]
+    stops: list[StopOut]
     served: list[int]
     feasible: bool
     tour_time: float

@@ -6,19 +6,16 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-
-class Pi1Stop(BaseModel):
-    node: int
-    k_ref: float
-    soc_ref: float
-    charge_time: float
+from app.schemas.days import FROM_ROWS, StopOut
 
 
 class Pi1(BaseModel):
+    model_config = FROM_ROWS
+
     seq: int = Field(..., description="0: the day-start plan; then each re-plan.")
     time: float
     cause: str
-    stops: list[Pi1Stop]
+    stops: list[StopOut]
 
 
 class Pi0(BaseModel):
@@ -50,5 +47,8 @@ class TraceOut(BaseModel):
     )
     planned: Planned
     traversals: list[dict[str, Any]] = Field(
-        ..., description="Per traversal: nodes, α true/estimated, planned and executed T and E."
+        ...,
+        description="Per traversal: every field of results.json's traversals (sim.results."
+        "Traversal: nodes, α true/estimated, planned and executed T and E, restarts, ...) but "
+        "its π0 (plan_t, plan_soc), which is in planned.pi0.",
     )

@@ -12,7 +12,7 @@ from app import runs as ops
 from app.api.deps import PathInt, get_db
 from app.db.models import DayRow, PlanRow, VehicleDayRow
 from app.errors import NotFound
-from app.schemas.days import DayPlans, DaySummary, PlanOut, StopOut, VehiclePlans, VehicleSummary
+from app.schemas.days import DayPlans, DaySummary, PlanOut, VehiclePlans, VehicleSummary
 
 router = APIRouter(prefix="/runs", tags=["days"])
 Db = Annotated[Session, Depends(get_db)]
@@ -39,38 +39,12 @@ def list_days(run_id: PathInt, db: Db) -> list[DaySummary]:
     out = []
     for d in days:
         vehicles = [
-            VehicleSummary(
-                vehicle=v.vehicle,
-                customers_planned=v.customers_planned,
-                customers_served=v.customers_served,
-                min_soc_planned=v.min_soc_planned,
-                min_soc_actual=v.min_soc_actual,
-                stranded=v.stranded,
-                late=v.late,
-                returned=v.returned,
-                failed=v.failed,
-                replans=replans.get((d.day, v.vehicle), 0),
-                end_time=v.end_time,
+            VehicleSummary.model_validate(v).model_copy(
+                update={"replans": replans.get((d.day, v.vehicle), 0)}
             )
             for v in vds.get(d.day, [])
         ]
-        out.append(
-            DaySummary(
-                day=d.day,
-                customers_planned=d.customers_planned,
-                customers_served=d.customers_served,
-                failures=d.failures,
-                stranded=d.stranded,
-                replans=d.replans,
-                min_soc_planned=d.min_soc_planned,
-                min_soc_actual=d.min_soc_actual,
-                unserved=d.unserved,
-                unservable=d.unservable,
-                planning_s=d.planning_s,
-                wall_s=d.wall_s,
-                vehicles=vehicles,
-            )
-        )
+        out.append(DaySummary.model_validate(d).model_copy(update={"vehicles": vehicles}))
     return out
 
 
@@ -95,21 +69,7 @@ def day_plans(run_id: PathInt, day: PathInt, db: Db) -> DayPlans:
     )
     by_vehicle: dict[int, list[PlanOut]] = {}
     for p in plans:
-        by_vehicle.setdefault(p.vehicle, []).append(
-            PlanOut(
-                seq=p.seq,
-                time=p.time,
-                cause=p.cause,
-                feasible=p.feasible,
-                served=p.served,
-                stops=[
-                    StopOut(
-                        node=s.node, soc_ref=s.soc_ref, k_ref=s.k_ref, charge_time=s.charge_time
-                    )
-                    for s in p.stops
-                ],
-            )
-        )
+        by_vehicle.setdefault(p.vehicle, []).append(PlanOut.model_validate(p))
     return DayPlans(
         day=day,
         vehicles=[

@@ -19,7 +19,8 @@ from app.api.deps import PathInt, get_db
 from app.db.models import DB_INT_MAX, PlanRow, TraceRow
 from app.db.store import TRACE_FIELDS, unpack_trace
 from app.errors import InvalidInput, NotFound
-from app.schemas.traces import TraceOut
+from app.schemas.traces import Pi1, TraceOut
+from sim.results import Array, plain
 
 router = APIRouter(prefix="/runs", tags=["traces"])
 
@@ -43,9 +44,7 @@ def _rows(n: int, every: int) -> np.ndarray:
 
 
 def _col(a: np.ndarray) -> list[Any]:
-    if a.dtype.kind in "iu":
-        return a.tolist()
-    return [x if math.isfinite(x) else None for x in a.tolist()]
+    return plain(a, Array)
 
 
 @router.get(
@@ -121,23 +120,7 @@ def get_trace(
         .options(selectinload(PlanRow.stops))
         .order_by(PlanRow.seq)
     )
-    pi1 = [
-        {
-            "seq": p.seq,
-            "time": p.time,
-            "cause": p.cause,
-            "stops": [
-                {
-                    "node": s.node,
-                    "k_ref": s.k_ref,
-                    "soc_ref": s.soc_ref,
-                    "charge_time": s.charge_time,
-                }
-                for s in p.stops
-            ],
-        }
-        for p in plans
-    ]
+    pi1 = [Pi1.model_validate(p).model_dump() for p in plans]
     pi0 = []
     traversals = []
     for t in row.traversals:
