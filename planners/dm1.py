@@ -17,6 +17,7 @@ import itertools
 from collections.abc import Sequence
 
 from planners.clustering import cluster_customers, dissimilarity
+from planners.forecast import forecast
 from planners.problem import NodeKind, ProblemData
 from planners.reach import unservable_customers
 from planners.route_eval import evaluate_plan
@@ -161,13 +162,11 @@ class DecisionMaker1:
     @staticmethod
     def _succeeds(problem: ProblemData, route: Route, state: VehicleState) -> bool:
         """``route`` from the vehicle's state keeps SOC ≥ reserve and is back by the limit
-        under ``problem``'s weights (with the route's own charge times)."""
+        under ``problem``'s weights (with the route's own charge times: ``plan_time``)."""
         stops = _stops(problem, route, state.soc, state.time)
-        end = stops[-1].k_ref + stops[-1].charge_time
-        return (
-            min(s.soc_ref for s in stops) >= problem.reserve_soc - 1e-9
-            and end <= problem.time_limit + 1e-9
-        )
+        weights = (problem.time, problem.energy)
+        return forecast(state.vehicle, stops, state.soc, state.time, weights, problem,
+                        "plan_time")[1]  # fmt: skip
 
     def _via_charger(
         self, prob: ProblemData, state: VehicleState, todo: Sequence[int], charger: int

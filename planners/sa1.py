@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.bounds import pe_bounds_from_stats
-from planners.charging import charge_at
+from planners.forecast import forecast
 from planners.problem import ProblemData
 from planners.settings import Level1Settings
 from planners.signals import (
@@ -176,28 +176,18 @@ class SituationalAwareness1:
     def plan_status(self, vehicle: int, problem: ProblemData) -> PlanStatus:
         """π̂1,i: states so far + forecast of the remaining stops under the current model.
 
-        The forecast starts from x̂1,i and applies the current upper bounds T̂, Ê and the
-        problem's charging rule (:func:`planners.charging.charge_at`); it is feasible if SOC
+        The forecast (:func:`planners.forecast.forecast`) starts from x̂1,i and applies the
+        current upper bounds T̂, Ê and the problem's charging rule; it is feasible if SOC
         stays ≥ reserve and the vehicle is back by the time limit.
         """
         plan = self._plans[vehicle]
         k = self._progress[vehicle]
         cur = self.state(vehicle)
         m = self.model()
-        rate, cap, rule = problem.charge_rate, problem.battery_capacity, problem.charging
-        wait, soc = charge_at(plan.stops[k], cur.soc, rate, cap, rule)
-        clock = cur.time + wait
-        ok = cur.soc >= problem.reserve_soc - 1e-9
-        fc = []
-        for a, b in zip(plan.stops[k:-1], plan.stops[k + 1 :], strict=True):
-            soc -= float(m.energy_hi[a.node, b.node])
-            clock += float(m.time_hi[a.node, b.node])
-            fc.append(VehicleState(vehicle, b.node, soc, clock))
-            ok &= soc >= problem.reserve_soc - 1e-9
-            wait, soc = charge_at(b, soc, rate, cap, rule)
-            clock += wait
-        ok &= clock <= problem.time_limit + 1e-9
-        return PlanStatus(vehicle, tuple(self._states[vehicle]), tuple(fc), k + 1, bool(ok))
+        weights = (m.time_hi, m.energy_hi)
+        fc, ok = forecast(vehicle, plan.stops[k:], cur.soc, cur.time, weights, problem,
+                          problem.charging)  # fmt: skip
+        return PlanStatus(vehicle, tuple(self._states[vehicle]), fc, k + 1, ok)
 
     def divergence(self, vehicle: int, problem: ProblemData) -> Divergence:
         """Re-planning test at a node arrival (thresholds in Level1Settings).
