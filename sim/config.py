@@ -8,8 +8,6 @@ values are errors naming the field.
 
 from __future__ import annotations
 
-import json
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, Self
@@ -26,6 +24,7 @@ from pydantic import (
 
 from controllers.settings import Level0Settings
 from planners.settings import Level1Settings
+from sim.config_file import read_config_file
 from sim.world import WorldConfig
 
 ReplanMode = Literal["never", "on_divergence"]
@@ -122,20 +121,9 @@ class RunConfig(BaseModel):
 
     @classmethod
     def from_file(cls, path: str | Path, base: RunConfig | None = None) -> RunConfig:
-        """Load a JSON or TOML file; its keys override ``base`` (default: the defaults)."""
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"{path}: no such config file")
-        text = path.read_text()
-        if path.suffix == ".toml":
-            data = tomllib.loads(text)
-        elif path.suffix == ".json":
-            data = json.loads(text)
-        else:
-            raise ValueError(f"{path}: config files must be .json or .toml, not {path.suffix!r}")
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: the top level must be a table/object")
-        return (base or cls()).with_overrides(**data)
+        """Load a JSON or TOML file (:func:`read_config_file`); its keys override ``base``
+        (default: the defaults)."""
+        return (base or cls()).with_overrides(**read_config_file(path))
 
 
 def validation_message(e: ValidationError) -> str:

@@ -14,10 +14,7 @@ the paper's uniform draw.
 
 from __future__ import annotations
 
-import json
-import tomllib
 from dataclasses import dataclass
-from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Self
 
@@ -25,18 +22,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planners.charging import ChargingRule
-from planners.problem import ProblemData
+from planners.problem import NodeKind, ProblemData
 from planners.reach import unservable_customers
+from sim.config_file import read_config_file
 from sim.layout import Layout
-
-
-class NodeKind(StrEnum):
-    """Role of a node of the task graph (Sec. III)."""
-
-    DEPOT = "depot"
-    CUSTOMER = "customer"
-    CHARGER = "charger"
-
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 MIN_GRID_SIZE = 10.0  # [m]: see WorldConfig.grid_size
@@ -174,15 +163,9 @@ class WorldConfig(BaseModel):
 
     @classmethod
     def from_file(cls, path: str | Path) -> WorldConfig:
-        """Load overrides from a JSON or TOML file (unknown keys are an error)."""
-        path = Path(path)
-        if path.suffix == ".toml":
-            data = tomllib.loads(path.read_text())
-        elif path.suffix == ".json":
-            data = json.loads(path.read_text())
-        else:
-            raise ValueError(f"{path}: config files must be .json or .toml, not {path.suffix!r}")
-        return cls.model_validate(data)
+        """Load overrides from a JSON or TOML file (:func:`read_config_file`; unknown keys
+        are an error)."""
+        return cls.model_validate(read_config_file(path))
 
 
 @dataclass(frozen=True)

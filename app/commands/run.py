@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import re
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -60,26 +57,12 @@ def with_world_file(cfg: RunConfig, path: Path, warn: bool = True) -> RunConfig:
 
 def _from_file(path: Path, base: RunConfig) -> RunConfig:
     """``base`` overridden by the file; every error names the file and what is wrong there."""
-    if path.is_dir():
-        raise bad("--config", f"{path} is a directory, not a config file")
     try:
         return RunConfig.from_file(path, base=base)
-    except tomllib.TOMLDecodeError as e:
-        # Python 3.11 puts the position only in the text: "Invalid value (at line 1, column 8)"
-        m = re.fullmatch(r"(.*) \((at line \d+, column \d+|at end of document)\)", str(e))
-        where, what = (m.group(2), m.group(1)) if m else ("", str(e))
-        msg = f"{path}: invalid TOML {where}: {what}" if where else f"{path}: invalid TOML: {what}"
-    except json.JSONDecodeError as e:
-        msg = f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}"
-    except UnicodeDecodeError:
-        msg = f"{path}: not a text file (not UTF-8)"
-    except OSError as e:
-        msg = f"{path}: cannot read: {e.strerror}"
     except ValidationError as e:
-        msg = f"{path}: {validation_message(e)}"
-    except ValueError as e:  # RunConfig.from_file's own messages start with the path
-        msg = str(e) if str(e).startswith(str(path)) else f"{path}: {e}"
-    raise bad("--config", msg)
+        raise bad("--config", f"{path}: {validation_message(e)}") from None
+    except ValueError as e:  # read_config_file's messages start with the path
+        raise bad("--config", str(e)) from None
 
 
 WORLD_OPTION = typer.Option(

@@ -13,7 +13,6 @@ import csv
 import json
 import sys
 import time
-import tomllib
 from contextlib import ExitStack, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -24,6 +23,7 @@ from pydantic import ValidationError
 from app.commands import checks
 from app.commands.checks import bad, output_dir
 from app.schemas.studies import StudyCreate
+from sim.config_file import read_config_file
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session, sessionmaker
@@ -45,13 +45,9 @@ def _overrides(path: Path | None) -> dict[str, Any]:
     if path is None:
         return {}
     try:
-        text = path.read_text()
-        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-    except (OSError, ValueError) as e:
-        raise bad("--config", f"{path}: {e}") from None
-    if not isinstance(data, dict):
-        raise bad("--config", f"{path}: the top level must be a table/object")
-    return data
+        return read_config_file(path)
+    except ValueError as e:
+        raise bad("--config", str(e)) from None
 
 
 def _spec(**fields: Any) -> StudyCreate:
