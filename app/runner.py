@@ -28,6 +28,7 @@ from sqlalchemy import delete, select, update
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app import faults
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory
@@ -267,7 +268,7 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
         if run is None or run.claim != claim:
             raise Stop
         cfg = RunConfig.model_validate(run.config)
-        first, last, done = run.first_day, run.last_day, run.days_done
+        first, last, done, attempt = run.first_day, run.last_day, run.days_done, run.attempt
         engine = Engine(cfg)
         obs = store.observations(s, run_id)
         restore_history(engine, obs, level0_history(s, run, cfg))
@@ -295,7 +296,11 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
         what = f"run {run_id}: {action}"
         _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
 
+    def released() -> bool:  # a test's pause (app.faults) ends with what ends the run
+        return lease.lost.is_set() or _worker()[1] or _cancel_requested(factory, run_id, claim)
+
     _when_available(start, f"run {run_id}: start")
+    faults.between_days(next_day - 1, last, run_id, cfg.seed, attempt, released)
     for day in range(next_day, last + 1):
         if lease.lost.is_set():
             raise Stop
@@ -323,5 +328,6 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
                 )
 
         _when_available(store_day, f"run {run_id}: day {day}")
+        faults.between_days(day, last, run_id, cfg.seed, attempt, released)
     end("succeed")
     return "succeeded"

@@ -136,7 +136,8 @@ def server(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[Server]:
     """One server per module and backend: SQLite in its data dir, or a fresh PostgreSQL
-    database (skipped without one, see tests/db_backends.py)."""
+    database (skipped without one, see tests/db_backends.py). A module's ``SERVER_ENV`` is
+    added to its environment (e.g. ``HIERCTL_TEST_FAULT``, app/faults.py)."""
     backend = getattr(request, "param", "sqlite")
     data_dir = tmp_path_factory.mktemp("hierctl-data")
     with fresh_database(backend, data_dir) as url:
@@ -144,7 +145,7 @@ def server(
         srv = Server(
             data_dir,
             database_url=None if backend == "sqlite" else url,
-            env={"HIERCTL_LEASE_S": "3"},
+            env={"HIERCTL_LEASE_S": "3", **getattr(request.module, "SERVER_ENV", {})},
         )
         srv.start()
         try:

@@ -26,6 +26,13 @@ SMALL = {"preset": "small", "seed": 1, "days": 3, "config": {"world": WORLD}}
 # the storage round-trip may round.
 TOL = 1e-9
 LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
+# Runs of these seeds meet a fault on purpose (app/faults.py): the worker running seed 902
+# dies after day 2, that of seed 903 after its start (a continuation's: after day 1); a run
+# of seed 904 pauses after day 1 until it is cancelled, so it is certainly still running
+CRASH_AFTER_DAY_2, CRASH_AT_START, PAUSED = 902, 903, 904
+FAULTS = f"crash@day=2@seed={CRASH_AFTER_DAY_2},crash@day=1@seed={CRASH_AT_START},"
+FAULTS += f"pause@day=1@seed={PAUSED}"
+SERVER_ENV = {"HIERCTL_TEST_FAULT": FAULTS}
 
 
 @pytest.fixture(scope="module")
@@ -310,24 +317,15 @@ def test_extend_a_finished_run(server) -> None:
         assert all(e["latest"]["day"] == 2 for e in ev)
 
 
-def _kill_started(server, run_id: int, started: str) -> int:
-    """SIGKILL the worker process executing run ``run_id`` once ``started`` (SQL counting
-    something the run stored) is non-zero; the run's days done at the kill."""
-    import os
+def _wait_rows(server, sql: str, run_id: int, timeout: float = 60.0) -> int:
+    """Poll ``sql`` (counting something run ``run_id`` stored) until it is non-zero."""
     import time
 
     t0 = time.monotonic()
-    while True:
-        ((n,),) = server.query(started, id=run_id)
-        ((pid,),) = server.query("SELECT worker_pid FROM runs WHERE id = :id", id=run_id)
-        if n and pid:
-            break
-        assert time.monotonic() - t0 < 60, "the run never started"
-        time.sleep(0.01)
-    assert pid != server.proc.pid
-    os.kill(pid, signal.SIGKILL)  # e.g. a solver crash or the OOM killer
-    ((done,),) = server.query("SELECT days_done FROM runs WHERE id = :id", id=run_id)
-    return done
+    while not (n := server.query(sql, id=run_id)[0][0]):
+        assert time.monotonic() - t0 < timeout, f"never: {sql}"
+        time.sleep(0.05)
+    return n
 
 
 def _compare_with_reference(c, run_id: int, ref_days) -> None:
@@ -382,39 +380,44 @@ def test_a_crashed_server_loses_only_the_day_in_progress(tmp_path, reference) ->
         srv.stop()
 
 
-def test_a_dead_worker_costs_its_day_and_the_run_resumes_by_itself(server, reference) -> None:
-    """kill -9 the worker executing a run: Dask runs its task again, which takes the run
-    over once the dead worker's lease has expired, from the last stored day."""
-    _, ref_days = reference
+def test_a_dead_worker_costs_its_day_and_the_run_resumes_by_itself(server) -> None:
+    """The worker executing a run dies (SIGKILL, app/faults.py) after day 2: Dask runs its
+    task again, which takes the run over once the dead worker's lease has expired, from the
+    last stored day, and drives as the straight engine run does."""
+    cfg = preset("small").with_overrides(seed=CRASH_AFTER_DAY_2, days=4, world=WORLD)
+    engine = Engine(cfg)
+    ref_days = [engine.run_day(d) for d in range(1, 5)]
     with server.client() as c:
-        run_id = c.post("/runs", json={**SMALL, "days": 4}).json()["id"]
-        done = _kill_started(server, run_id, "SELECT days_done FROM runs WHERE id = :id")
+        body = {**SMALL, "seed": CRASH_AFTER_DAY_2, "days": 4}
+        run_id = c.post("/runs", json=body).json()["id"]
         run = wait_for(c, run_id, finished, timeout=120)
         assert run["status"] == "succeeded", run["error"]
-        if done == 4:
-            pytest.skip("the run finished before the kill landed")
         ((attempt,),) = server.query("SELECT attempt FROM runs WHERE id = :id", id=run_id)
         assert attempt == 2, "claimed, then taken over once"
         assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3, 4]
         _compare_with_reference(c, run_id, ref_days)
-        assert [k for k, _ in _events(c, run_id)].count("run_started") == 2
+        started = [d for k, d in _events(c, run_id) if k == "run_started"]
+        assert [d["from_day"] for d in started] == [1, 3], "day 3 was not stored: run again"
 
 
-def test_a_continuation_killed_before_its_first_day_resumes(server, first_run) -> None:
-    """Its start (the bounds it inherits, stored as day first − 1) is written before day 1:
-    the run taken over must rewrite it, not trip over the rows already there."""
+def test_a_continuation_killed_before_its_first_day_resumes(server) -> None:
+    """Its start (the bounds it inherits, stored as day first − 1) is written before its
+    first day: the run taken over must rewrite it, not trip over the rows already there."""
     started_sql = "SELECT count(*) FROM events WHERE run_id = :id AND kind = 'run_started'"
-    bounds_sql = "SELECT count(*) FROM edge_bounds WHERE run_id = :id AND day = 3"
+    bounds_sql = "SELECT count(*) FROM edge_bounds WHERE run_id = :id AND day = 1"
     with server.client() as c:
-        run_id = c.post("/runs", json={"continue_from": first_run["id"], "days": 3}).json()["id"]
-        done = _kill_started(server, run_id, started_sql)
+        source = c.post("/runs", json={**SMALL, "seed": CRASH_AT_START, "days": 1}).json()["id"]
+        assert wait_for(c, source, finished)["status"] == "succeeded"
+        run_id = c.post("/runs", json={"continue_from": source, "days": 3}).json()["id"]
+        # the start and its bounds are one transaction; the worker dies right after it
+        _wait_rows(server, started_sql, run_id)
         ((kept,),) = server.query(bounds_sql, id=run_id)  # before the take-over (a lease later)
-        if done > 0:
-            pytest.skip("the first day was stored before the kill landed")
-        assert kept > 0, "the inherited bounds were stored before day 1"
+        assert kept > 0, "the inherited bounds were stored before day 2"
         run = wait_for(c, run_id, finished, timeout=120)
         assert run["status"] == "succeeded", run["error"]
-        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [4, 5, 6]
+        ((attempt,),) = server.query("SELECT attempt FROM runs WHERE id = :id", id=run_id)
+        assert attempt == 2, "claimed, then taken over once"
+        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [2, 3, 4]
         ((again,),) = server.query(bounds_sql, id=run_id)
         assert again == kept
 
@@ -447,26 +450,25 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
     import sqlite3
     import time
 
-    db_path = tmp_path / "hierctl.db"
-    env = {"HIERCTL_SQLITE_BUSY_TIMEOUT_MS": "300"}
+    db_path, go = tmp_path / "hierctl.db", tmp_path / "go"
+    # the run pauses after day 1 until `go` exists (app/faults.py): the lock is taken first
+    env = {"HIERCTL_SQLITE_BUSY_TIMEOUT_MS": "300",
+           "HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}@until={go}"}  # fmt: skip
     srv = Server(tmp_path, run_workers=1, env=env).start()
     try:
         with srv.client() as c:
-            a = c.post("/runs", json={**SMALL, "days": 20}).json()["id"]
+            a = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
             wait_for(c, a, lambda r: r["progress"]["days_done"] >= 1)
             lock = sqlite3.connect(db_path, isolation_level=None)
             lock.execute("BEGIN IMMEDIATE")  # the write lock, as another writer would hold it
+            go.touch()
             log_path = tmp_path / f"server-{srv.port}.log"
             try:
                 t0 = time.monotonic()
-                while f"run {a}: day" not in log_path.read_text():
-                    if c.get(f"/runs/{a}").json()["status"] != "running":
-                        break
+                while f"run {a}: day 2" not in log_path.read_text():
                     assert time.monotonic() - t0 < 120, "the worker never hit the lock"
                     time.sleep(0.1)
-                held = c.get(f"/runs/{a}/days").json()
-                time.sleep(1.0)
-                assert len(c.get(f"/runs/{a}/days").json()) == len(held)
+                assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == [1]
                 # a request that must write is refused with a retry hint, and stores nothing
                 total = c.get("/runs").json()["total"]
                 r = c.post("/runs", json={**SMALL, "days": 1})
@@ -477,10 +479,8 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
                 lock.rollback()
                 lock.close()
             run_a = wait_for(c, a, finished, timeout=120)
-            if len(held) == 20:
-                pytest.skip("the run finished before the lock was taken")
             assert run_a["status"] == "succeeded", run_a["error"]
-            assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == list(range(1, 21))
+            assert [d["day"] for d in c.get(f"/runs/{a}/days").json()] == [1, 2, 3]
             ((attempt,),) = srv.query("SELECT attempt FROM runs WHERE id = :id", id=a)
             assert attempt == 1, "the same claim throughout"
         assert "database unavailable" in log_path.read_text()
@@ -494,13 +494,14 @@ def test_sigterm_to_the_whole_process_group_stops_the_server(tmp_path) -> None:
     down) and the run it held ends interrupted, resumable, instead of hanging the shutdown."""
     import os
 
-    srv = Server(tmp_path, run_workers=2, new_session=True)
+    srv = Server(tmp_path, run_workers=2, new_session=True, env=SERVER_ENV)
     try:
         for active in (True, False):
             srv.start()
             with srv.client() as c:
-                if active:  # one worker busy, the other idle (200 days: still running)
-                    run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
+                if active:  # one worker busy (paused after day 1: still running), one idle
+                    body = {**SMALL, "seed": PAUSED, "days": 3}
+                    run_id = c.post("/runs", json=body).json()["id"]
                     wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
                 else:
                     assert c.get(f"/runs/{run_id}").json()["status"] == "interrupted"
@@ -556,7 +557,8 @@ def test_racing_deletes_and_cancels_are_409s_and_404s_never_500s(server) -> None
             return list(pool.map(one, calls))
 
     with server.client() as c:
-        run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
+        # paused after day 1 until cancelled (app/faults.py): running throughout the race
+        run_id = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running")
         path = f"/runs/{run_id}"
         mixed = race([("DELETE", path), ("POST", f"{path}/cancel")] * 2)
@@ -584,8 +586,8 @@ def test_config_overrides_any_field_and_top_level_fields_win(server) -> None:
 
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
-        # 200 days: still running when the cancel arrives (20 small days take ~6 s)
-        run_id = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
+        # paused after day 1 until cancelled (app/faults.py): still running when it arrives
+        run_id = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running")
         # a running run cannot be deleted (checked before the cancel: once cancel is asked the
         # run may stop between two requests, and a stopped run may be deleted)
@@ -594,7 +596,7 @@ def test_cancel_and_delete(server) -> None:
         assert r.status_code == 202 and r.json()["cancel_requested"]
         run = wait_for(c, run_id, finished)
         assert run["status"] == "cancelled"
-        assert run["progress"]["days_done"] < 200
+        assert run["progress"]["days_done"] == 1
         assert c.post(f"/runs/{run_id}/cancel").status_code == 409
         assert c.get("/runs", params={"status": "cancelled"}).json()["total"] >= 1
         assert c.delete(f"/runs/{run_id}").status_code == 204

@@ -27,6 +27,10 @@ from tests.db_backends import BACKENDS, fresh_database
 DASK = str(Path(sys.executable).with_name("dask"))
 LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
 RUN = {"preset": "small", "seed": 3}
+# Faults on purpose (app/faults.py), given to the workers: run 1 of seed 3 loses its worker
+# after day 3; a run of seed 11 pauses after day 1 until the file `go` exists
+PAUSED = 11
+FAULTS = f"crash@day=3@seed=3@run=1,pause@day=1@seed={PAUSED}@until={{dir}}/go"
 
 
 class DaskCluster:
@@ -46,6 +50,7 @@ class DaskCluster:
     def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
         env = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")}
         env["HIERCTL_DATABASE_URL"] = self.database_url
+        env["HIERCTL_TEST_FAULT"] = FAULTS.format(dir=self.log_dir)
         log = open(self.log_dir / f"{name}.log", "a")  # noqa: SIM115
         return subprocess.Popen([DASK, *args], cwd=ROOT, env=env, stdout=log, stderr=log)
 
@@ -106,28 +111,22 @@ def _driven(c: httpx.Client, run_id: int) -> list[tuple[list[int], list[list[int
 
 
 def test_a_worker_killed_mid_run_costs_only_its_day(cluster) -> None:
-    """kill -9 the worker executing a run: Dask runs the task again, which takes the run
-    over once the dead worker's lease expires and goes on from the last stored day. What it
-    stores equals an uninterrupted run of the same seed on the other worker."""
+    """The worker executing a run dies (SIGKILL, app/faults.py) after day 3: Dask runs the
+    task again, which takes the run over once the dead worker's lease expires and goes on
+    from the last stored day. What it stores equals an uninterrupted run of the same seed on
+    the other worker."""
     _dask, srv = cluster
     with srv.client() as c:
-        killed = c.post("/runs", json={**RUN, "days": 30}).json()["id"]
-        straight = c.post("/runs", json={**RUN, "days": 30}).json()["id"]
-        run = wait_for(c, killed, lambda r: r["progress"]["days_done"] >= 3)
-        ((pid, _worker),) = srv.query("SELECT worker_pid, worker FROM runs WHERE id = :i", i=killed)
-        os.kill(pid, signal.SIGKILL)
-        done_at_kill = c.get(f"/runs/{killed}").json()["progress"]["days_done"]
+        killed = c.post("/runs", json={**RUN, "days": 6}).json()["id"]
+        straight = c.post("/runs", json={**RUN, "days": 6}).json()["id"]
+        assert killed == 1  # the run the fault is for
         run = wait_for(c, killed, finished, timeout=240)
         assert run["status"] == "succeeded", run["error"]
-        if done_at_kill == 30:
-            pytest.skip("the run finished before the kill landed")
-        ((attempt, pid_after),) = srv.query(
-            "SELECT attempt, worker_pid FROM runs WHERE id = :i", i=killed
-        )
-        assert attempt == 2 and pid_after != pid  # taken over once, by another process
+        ((attempt,),) = srv.query("SELECT attempt FROM runs WHERE id = :i", i=killed)
+        assert attempt == 2  # taken over once
         assert wait_for(c, straight, finished)["status"] == "succeeded"
         days = c.get(f"/runs/{killed}/days").json()
-        assert [d["day"] for d in days] == list(range(1, 31))
+        assert [d["day"] for d in days] == list(range(1, 7))
         got, want = _driven(c, killed), _driven(c, straight)
         for day, (g, w) in enumerate(zip(got, want, strict=True), start=1):
             assert g[0] == w[0] and g[1] == w[1], f"day {day}"
@@ -168,25 +167,24 @@ def test_the_api_server_is_not_in_the_data_path(cluster) -> None:
 def test_a_run_whose_scheduler_stops_is_interrupted_and_resumes(cluster) -> None:
     dask, srv = cluster
     with srv.client() as c:
-        run_id = c.post("/runs", json={**RUN, "days": 200}).json()["id"]
+        # paused after day 1 (app/faults.py): running when the scheduler stops
+        run_id = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
         dask.scheduler.send_signal(signal.SIGTERM)
         dask.scheduler.wait(timeout=30)
         run = wait_for(c, run_id, finished, timeout=120)
         assert run["status"] == "interrupted", run
-        kept = run["progress"]["days_done"]
+        assert run["progress"]["days_done"] == 1
         assert "resume" in run["error"]
         dask.stop()  # workers whose scheduler went away: started afresh with it
         dask.start_scheduler()
         dask.start_worker()
         dask.wait_for_workers(1)
+        (dask.log_dir / "go").touch()  # the resumed run goes on past day 1
         assert c.post(f"/runs/{run_id}/resume").status_code == 202
-        run = wait_for(c, run_id, lambda r: r["progress"]["days_done"] > kept, timeout=120)
-        assert c.post(f"/runs/{run_id}/cancel").status_code == 202
         run = wait_for(c, run_id, finished, timeout=120)
-        assert run["status"] == "cancelled"
-        days = [d["day"] for d in c.get(f"/runs/{run_id}/days").json()]
-        assert days == list(range(1, run["progress"]["days_done"] + 1))
+        assert run["status"] == "succeeded", run["error"]
+        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3]
 
 
 def test_eight_runs_on_two_workers_with_twenty_readers(cluster) -> None:

@@ -35,6 +35,8 @@ WORLD = {"grid_size": 100.0, "time_limit": 300.0}
 # The page against one store: the browser tests check what the page shows; the store and
 # the API behind it are tested on SQLite and PostgreSQL by test_store, test_api and the rest.
 SERVER_BACKENDS = ["sqlite"]
+PAUSED = 904  # a run of this seed pauses after day 1 until cancelled (app/faults.py)
+SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
 SMALL = {"preset": "small", "seed": 1, "days": 2, "config": {"world": {**WORLD, "n_customers": 4}}}
 # P_E 0.2 learns bounds so tight that a vehicle fails within 4 days (same seed: same days)
 FAILING = {"preset": "small", "seed": 1, "days": 4, "p_e": 0.2}
@@ -675,14 +677,14 @@ def launched_focus(server: Server, run_id: int) -> list[int]:
 
 def test_cancel_from_the_list(page, server) -> None:
     with api(server) as c:
-        rid = c.post("/runs", json={**SMALL, "days": 200}).json()["id"]
+        rid = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
     page.evaluate("() => window.hierctl.refreshRuns()")
     button = page.locator(f"tr[data-run-id='{rid}'] button.cancel")
     button.click()
     page.wait_for_selector(f"tr[data-run-id='{rid}'][data-status='cancelled']", timeout=TIMEOUT_MS)
     with api(server) as c:
         run = c.get(f"/runs/{rid}").json()
-    assert run["status"] == "cancelled" and run["progress"]["days_done"] < 200
+    assert run["status"] == "cancelled" and run["progress"]["days_done"] <= 1
 
 
 def test_an_active_run_offers_cancel_not_extend_and_shows_a_pending_cancel(page, server) -> None:

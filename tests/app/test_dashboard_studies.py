@@ -19,6 +19,8 @@ from sim.study import StudyRun, analyse
 from tests.app.test_dashboard import TIMEOUT_MS, api, browser, open_page, page  # noqa: F401
 
 SERVER_BACKENDS = ["sqlite"]
+PAUSED = 5  # a run of this seed pauses after day 1 until cancelled (app/faults.py)
+SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
 CHARTS = ("study-fail-rate", "study-served", "study-first-failure")
 SPEC = {"preset": "small", "seeds": "0-1", "p_e": [0.5, 0.95], "replan": ["never"], "days": 2}
 
@@ -326,7 +328,7 @@ def test_a_bad_study_shows_the_apis_message_under_the_field(page, server, tmp_pa
 
 def test_cancel_and_delete_from_the_study_view(page, server, tmp_path) -> None:  # noqa: F811
     with api(server) as c:
-        body = {**SPEC, "seeds": "5", "p_e": [0.5], "days": 200}
+        body = {**SPEC, "seeds": str(PAUSED), "p_e": [0.5], "days": 3}
         sid = c.post("/studies", json=body).json()["id"]
         wait_study(c, sid, lambda s: s["progress"]["days_done"] >= 1)
         conflict = c.delete(f"/studies/{sid}")
