@@ -95,12 +95,15 @@ def test_every_day_starts_full_at_the_depot_and_plans_are_served(small_run) -> N
 
 
 def test_learning_lowers_the_planned_energy_of_driven_edges(small_run) -> None:
-    _, res = small_run
-    # a bound can only fall from the prior once samples exist, eq. (pe)
-    for rec in res.edges.values():
-        his = [b.energy_hi for b in rec.bounds]
-        if rec.bounds[-1].count >= 2:
-            assert his[-1] < his[0] or his[0] == his[-1] == min(his)
+    cfg, res = small_run
+    # eq. (pe): b̂ ≤ the prior b_max, below it on an edge whose samples are tight enough
+    _, _, _, prior = generate_world(cfg.world, cfg.seed).prior_bounds()
+    learned = [rec for rec in res.edges.values() if rec.bounds[-1].count >= 2]
+    assert learned, "the small world drives some edges twice or more"
+    for rec in learned:
+        assert all(b.energy_hi <= prior[rec.i, rec.j] + 1e-9 for b in rec.bounds)
+    lowered = [rec for rec in learned if rec.bounds[-1].energy_hi < prior[rec.i, rec.j] - 1e-6]
+    assert lowered, "no driven edge's planned energy fell below its prior"
 
 
 def test_level0_time_does_not_rise_along_a_repeated_edge(small_run) -> None:
