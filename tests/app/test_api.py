@@ -18,9 +18,9 @@ from sim.engine import Engine
 from sim.presets import preset
 from tests.app.conftest import Server, finished, wait_for
 from tests.app.plan_bodies import plan_graph
+from tests.worlds import TINY_RUN, TINY_WORLD
 
-WORLD = {"n_customers": 4, "grid_size": 100.0, "time_limit": 300.0}
-SMALL = {"preset": "small", "seed": 1, "days": 3, "config": {"world": WORLD}}
+SMALL = {**TINY_RUN, "days": 3}
 # The engine is deterministic for a seed even across runs in one process (Level 0 resets its
 # QP memory at every departure), so the service's numbers equal the engine's up to what
 # the storage round-trip may round.
@@ -38,7 +38,7 @@ SERVER_ENV = {"HIERCTL_TEST_FAULT": FAULTS}
 @pytest.fixture(scope="module")
 def reference():
     """The engine's own 4-day run of the same config and seed (day 4: the continuation)."""
-    cfg = preset("small").with_overrides(seed=1, days=4, world=WORLD)
+    cfg = preset("small").with_overrides(seed=1, days=4, world=TINY_WORLD)
     engine = Engine(cfg)
     days = [engine.run_day(d) for d in range(1, 5)]
     return engine, days
@@ -233,7 +233,7 @@ def test_days_plans_and_traces_agree_with_the_engine(server, first_run, referenc
 
 
 def test_edges_and_bounds_agree_with_the_engine(server, first_run, reference) -> None:
-    engine3 = Engine(preset("small").with_overrides(seed=1, days=3, world=WORLD))
+    engine3 = Engine(preset("small").with_overrides(seed=1, days=3, world=TINY_WORLD))
     ref = engine3.run()
     run_id = first_run["id"]
     with server.client() as c:
@@ -384,7 +384,7 @@ def test_a_dead_worker_costs_its_day_and_the_run_resumes_by_itself(server) -> No
     """The worker executing a run dies (SIGKILL, app/faults.py) after day 2: Dask runs its
     task again, which takes the run over once the dead worker's lease has expired, from the
     last stored day, and drives as the straight engine run does."""
-    cfg = preset("small").with_overrides(seed=CRASH_AFTER_DAY_2, days=4, world=WORLD)
+    cfg = preset("small").with_overrides(seed=CRASH_AFTER_DAY_2, days=4, world=TINY_WORLD)
     engine = Engine(cfg)
     ref_days = [engine.run_day(d) for d in range(1, 5)]
     with server.client() as c:

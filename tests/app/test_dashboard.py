@@ -16,6 +16,7 @@ import httpx
 import pytest
 
 from tests.app.conftest import Server, finished, wait_for
+from tests.worlds import TINY_RUN, TINY_WORLD
 
 sync_api = pytest.importorskip("playwright.sync_api")
 
@@ -31,13 +32,12 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-WORLD = {"grid_size": 100.0, "time_limit": 300.0}
 # The page against one store: the browser tests check what the page shows; the store and
 # the API behind it are tested on SQLite and PostgreSQL by test_store, test_api and the rest.
 SERVER_BACKENDS = ["sqlite"]
 PAUSED = 904  # a run of this seed pauses after day 1 until cancelled (app/faults.py)
 SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
-SMALL = {"preset": "small", "seed": 1, "days": 2, "config": {"world": {**WORLD, "n_customers": 4}}}
+SMALL = {**TINY_RUN, "days": 2}
 # P_E 0.2 learns bounds so tight that a vehicle fails within 4 days (same seed: same days)
 FAILING = {"preset": "small", "seed": 1, "days": 4, "p_e": 0.2}
 DAYS = 3  # of the run launched from the form
@@ -434,7 +434,7 @@ def test_the_focus_edge_is_chosen_once_driven_unless_an_edge_was_picked(
 ) -> None:
     # on this world (SMALL's with 5 customers) edge (3, 4) is first driven on day 3: days 1-2
     # show a stand-in edge
-    config = {"world": {**WORLD, "n_customers": 5}, "focus_edge": [3, 4]}
+    config = {"world": {**TINY_WORLD, "n_customers": 5}, "focus_edge": [3, 4]}
     with api(server) as c:
         rid = c.post("/runs", json={**SMALL, "config": config}).json()["id"]
         wait_for(c, rid, finished, timeout=120)

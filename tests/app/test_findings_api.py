@@ -6,8 +6,7 @@ import pytest
 
 from sim.findings import CHECKS, RunOutline, paper_findings
 from tests.app.conftest import finished, wait_for
-
-WORLD = {"n_customers": 4, "grid_size": 100.0, "time_limit": 300.0}
+from tests.worlds import TINY_RUN
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +20,7 @@ def trio(server) -> dict[str, int]:
     ids = {}
     with server.client() as c:
         for role, (p_e, replan) in roles.items():
-            body = {"preset": "small", "seed": 1, "days": 3, "p_e": p_e, "replan": replan,
-                    "config": {"world": WORLD}}  # fmt: skip
+            body = {**TINY_RUN, "days": 3, "p_e": p_e, "replan": replan}
             r = c.post("/runs", json=body)
             assert r.status_code == 202, r.text
             ids[role] = r.json()["id"]
@@ -62,8 +60,8 @@ def test_findings_of_three_runs_match_their_days(server, trio) -> None:
 
 def test_findings_name_the_run_at_fault(server, trio) -> None:
     with server.client() as c:
-        other = c.post("/runs", json={"preset": "small", "seed": 2, "days": 1, "p_e": 0.5,
-                                      "replan": "never", "config": {"world": WORLD}})  # fmt: skip
+        body = {**TINY_RUN, "seed": 2, "days": 1, "p_e": 0.5, "replan": "never"}
+        other = c.post("/runs", json=body)
         wait_for(c, other.json()["id"], finished)
         cases = [
             ({"pe095": trio["pe05"], "pe05": trio["pe05"]}, "pe095", "needs P_E 0.95"),

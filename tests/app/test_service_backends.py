@@ -7,8 +7,9 @@ import json
 from datetime import UTC, datetime
 
 from app.db.models import DB_INT_MAX
+from tests.worlds import TINY_RUN
 
-SMALL = {"preset": "small", "seed": 1, "days": 1, "config": {"world": {"n_customers": 4}}}
+SMALL = {**TINY_RUN, "days": 1}
 
 
 def _utc(stamp: str) -> datetime:

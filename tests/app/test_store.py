@@ -28,8 +28,7 @@ from app.history import day_bounds, restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
 from tests.db_backends import BACKENDS, fresh_database
-
-SMALL = {"n_customers": 4, "n_chargers": 1, "grid_size": 100.0, "time_limit": 300.0}
+from tests.worlds import TINY_WORLD
 
 
 @pytest.fixture(
@@ -52,7 +51,9 @@ def stored(tmp_path_factory, request):
 
 def _two_days(factory, directed: bool):
     """(factory, run id, engine) after two engine days stored one transaction each."""
-    cfg = RunConfig(days=2, seed=1, world=SMALL, focus_edge=(0, 1), level1={"directed": directed})
+    cfg = RunConfig(
+        days=2, seed=1, world=TINY_WORLD, focus_edge=(0, 1), level1={"directed": directed}
+    )
     with factory.begin() as s:
         w = WorldRow(key="k", seed=1, config={}, n_nodes=6, positions=[], kinds=[])
         s.add(w)

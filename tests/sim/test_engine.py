@@ -19,13 +19,12 @@ from sim.engine import Engine, run
 from sim.results import VehicleDay, to_dict
 from sim.vehicle import DayContext, vehicle_process
 from sim.world import WorldConfig, generate_world
-
-SMALL = {"n_customers": 4, "n_chargers": 1, "grid_size": 100.0, "time_limit": 300.0}
+from tests.worlds import TINY_WORLD
 
 
 @pytest.fixture(scope="module")
 def small_run():
-    cfg = RunConfig(days=4, seed=1, world=SMALL, focus_edge=(0, 1))
+    cfg = RunConfig(days=4, seed=1, world=TINY_WORLD, focus_edge=(0, 1))
     return cfg, run(cfg)
 
 
@@ -47,7 +46,10 @@ def test_run_is_bit_identical_for_a_seed_in_fresh_processes() -> None:
     hashes = []
     for _ in range(2):
         p = subprocess.run(
-            [sys.executable, "-c", _HASH_SCRIPT % SMALL], capture_output=True, text=True, check=True
+            [sys.executable, "-c", _HASH_SCRIPT % TINY_WORLD],
+            capture_output=True,
+            text=True,
+            check=True,
         )
         hashes.append(next(ln for ln in p.stdout.splitlines() if ln.startswith("HASH")))
     assert hashes[0] == hashes[1]
@@ -270,7 +272,7 @@ def test_charging_to_the_plan_soc_charges_the_deficit_only(planned_arrival: floa
 
 def test_on_divergence_replans_from_the_actual_state_and_records_the_cause() -> None:
     # P_E = 0.01 makes the bounds ≈ the largest sample: arrivals below SOC_ref follow
-    cfg = RunConfig(days=4, seed=1, p_e=0.01, world=SMALL, focus_edge=(0, 1),
+    cfg = RunConfig(days=4, seed=1, p_e=0.01, world=TINY_WORLD, focus_edge=(0, 1),
                     replan="on_divergence", level1={"soc_threshold": 0.0})  # fmt: skip
     res = Engine(cfg).run()
     found = 0
@@ -299,7 +301,7 @@ def test_config_errors_name_the_field() -> None:
 
 
 def test_a_stranded_traversal_teaches_sa1_its_whole_edge_estimate() -> None:
-    engine = Engine(RunConfig(days=1, seed=1, p_e=0.5, world=SMALL, focus_edge=(0, 1)))
+    engine = Engine(RunConfig(days=1, seed=1, p_e=0.5, world=TINY_WORLD, focus_edge=(0, 1)))
     for e in (10.0, 11.0):  # two low samples: eq. (pe) gives an optimistic bound
         engine.sa1.add_sample(0, 1, 5.0, e)
     before = engine.sa1.model().energy_hi[0, 1]
@@ -310,7 +312,7 @@ def test_a_stranded_traversal_teaches_sa1_its_whole_edge_estimate() -> None:
 
 
 def test_divergence_at_the_final_depot_arrival_is_recorded_without_a_replan() -> None:
-    cfg = RunConfig(days=1, seed=1, world=SMALL, focus_edge=(0, 1), replan="on_divergence")
+    cfg = RunConfig(days=1, seed=1, world=TINY_WORLD, focus_edge=(0, 1), replan="on_divergence")
     engine = Engine(cfg)
     engine.sa1.start_day([VehicleState(0, 0, 100.0, 0.0)])
     engine.sa1.set_plan(
@@ -353,7 +355,7 @@ def test_pi0_arrival_time_after_a_level0_restart_counts_from_the_restart() -> No
 
 
 def test_directed_learning_records_each_direction_with_its_own_bounds() -> None:
-    cfg = RunConfig(days=2, seed=1, world=SMALL, focus_edge=(0, 1), record_traces=False,
+    cfg = RunConfig(days=2, seed=1, world=TINY_WORLD, focus_edge=(0, 1), record_traces=False,
                     level1={"directed": True})  # fmt: skip
     res = run(cfg)
     driven = {(t.from_node, t.to_node) for d in res.days for v in d.vehicles for t in v.traversals}
@@ -368,12 +370,12 @@ def test_directed_learning_records_each_direction_with_its_own_bounds() -> None:
 def test_sa0s_prior_is_the_worlds_highest_alpha_unless_set() -> None:
     """A world whose α reaches 0.8 must not start Level 0 from the paper's 0.5: the first
     traversal of every edge would plan with less energy than it may take."""
-    world = {**SMALL, "alpha_min": 0.3, "alpha_max": 0.8}
+    world = {**TINY_WORLD, "alpha_min": 0.3, "alpha_max": 0.8}
     engine = Engine(RunConfig(days=1, seed=1, world=world))
     assert {a.sa0.alpha_hat((0, 1)) for a in engine.agents} == {0.8}
     engine = Engine(RunConfig(days=1, seed=1, world=world, level0={"alpha_prior": 0.9}))
     assert {a.sa0.alpha_hat((0, 1)) for a in engine.agents} == {0.9}
     assert Level0Agent().sa0.alpha_hat((0, 1)) == 0.5  # a lone vehicle: the paper's α_max
     # a preset changed to another world keeps following it
-    cfg = RunConfig(days=1, seed=1, world=SMALL).with_overrides(world={"alpha_max": 0.7})
+    cfg = RunConfig(days=1, seed=1, world=TINY_WORLD).with_overrides(world={"alpha_max": 0.7})
     assert {a.sa0.alpha_hat((0, 1)) for a in Engine(cfg).agents} == {0.7}
