@@ -17,6 +17,8 @@ import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
+from controllers.batch import analytic_min_time
+from controllers.dynamics import A_MAX, DELTA_MAX, wrap_angle
 from planners.charging import charge_at
 from planners.dm1 import DecisionMaker1
 from planners.sa1 import SituationalAwareness1
@@ -25,13 +27,11 @@ from sim.engine import planning_problem
 from sim.findings import CHECKS, RunOutline, paper_findings
 from sim.world import WorldConfig, generate_world
 
-A_MAX, DELTA_MAX = 5.0, math.pi / 2
-
 
 def edge_time(d: float, v: float, turn: float) -> float:
-    """Bang-bang minimum time of a straight edge plus part of the turn (overlaps the start)."""
-    t = d / v + v / A_MAX if d > v * v / A_MAX else 2 * math.sqrt(d / A_MAX)
-    return t + 0.4 * abs(turn) / DELTA_MAX + 0.2
+    """Bang-bang minimum time of a straight edge (Level 0's own, at its default input
+    bounds) plus part of the turn (overlaps the start)."""
+    return analytic_min_time(d, v, A_MAX) + 0.4 * abs(turn) / DELTA_MAX + 0.2
 
 
 def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[dict]:
@@ -52,7 +52,7 @@ def simulate(cfg: WorldConfig, seed: int, p_e: float, days: int = 20) -> list[di
             for a, b in zip(p.stops[:-1], p.stops[1:], strict=True):
                 soc = charge_at(a, soc, cfg.charge_rate, cfg.battery, cfg.charging)[1]
                 h = math.atan2(pos[b.node, 1] - pos[a.node, 1], pos[b.node, 0] - pos[a.node, 0])
-                turn = (h - heading + math.pi) % (2 * math.pi) - math.pi
+                turn = wrap_angle(h - heading)
                 heading = h
                 # Level 0 turns partly while moving: its path is longer than the line by a
                 # length growing with the turn (engine, 150 m grid: median 0.7 m at a turn of

@@ -29,7 +29,6 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled", "interrupted")
 ACTIVE_STATUSES = ("queued", "running")
 DB_INT_MAX = 2**63 - 1  # the largest INTEGER SQLite (and BIGINT) holds: ids, seeds, days
 
