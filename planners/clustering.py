@@ -32,7 +32,13 @@ from planners.problem import ProblemData
 def dissimilarity(problem: ProblemData) -> np.ndarray:
     """d_ij: symmetric time-equivalent of the edge (travel time + recharge time)."""
     d = problem.time + problem.energy / problem.charge_rate
-    return 0.5 * (d + d.T)
+    out: np.ndarray = 0.5 * (d + d.T)
+    return out
+
+
+def _medoid(group: Sequence[int], d: np.ndarray, depot: int) -> int:
+    """The member of ``group`` nearest the rest of it and the depot (ties: the lowest id)."""
+    return min(group, key=lambda m: (sum(d[m, x] for x in group) + d[m, depot], m))
 
 
 def _kmedoids(
@@ -64,12 +70,7 @@ def _kmedoids(
         if key in seen:
             break
         seen.add(key)
-        medoids = [
-            min(g, key=lambda m, g=g: (sum(d[m, x] for x in g) + d[m, depot], m))
-            if g
-            else medoids[i]
-            for i, g in enumerate(groups)
-        ]
+        medoids = [_medoid(g, d, depot) if g else medoids[i] for i, g in enumerate(groups)]
     score = sum(d[c, medoids[i]] for i, g in enumerate(groups) for c in g)
     return [sorted(g) for g in groups], float(score)
 

@@ -14,7 +14,7 @@ Every plan is checked with the independent evaluator before it is returned.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from planners.clustering import cluster_customers, dissimilarity
 from planners.forecast import forecast
@@ -244,7 +244,7 @@ class DecisionMaker1:
         prob: ProblemData,
         groups: list[list[int]],
         routes: list[Route],
-        solve,
+        solve: Callable[[int, Sequence[int]], tuple[Route, int]],
     ) -> tuple[list[list[int]], list[Route]]:
         """Relocate / swap improvement with exact re-solves, first improvement, budgeted."""
         budget = self.settings.improvement_budget
@@ -279,7 +279,7 @@ class DecisionMaker1:
             moves.sort(key=lambda mv: (mv[0], mv[1], mv[2], -1 if mv[3] is None else mv[3]))
             # Then pairs relocated together (a single move may not pay off on its own,
             # e.g. when the optimum gives one vehicle most of the customers).
-            pairs = []
+            pairs: list[tuple[float, int, int, int, int]] = []
             for a, b in itertools.permutations(range(len(groups)), 2):
                 for u, w in itertools.combinations(groups[a], 2):
                     gain = float(
@@ -287,14 +287,18 @@ class DecisionMaker1:
                     )
                     pairs.append((gain, a, u, w, b))
             pairs.sort()
-            for _, a, u, w, b in [*moves, *((g, a, (u, w), None, b) for g, a, u, w, b in pairs)]:
+            tries: list[tuple[float, int, int | tuple[int, int], int | None, int]] = [
+                *moves, *((g, a, (u, w), None, b) for g, a, u, w, b in pairs)
+            ]  # fmt: skip
+            # (gain, from a, the customer(s) moved, the one swapped back or None, to b)
+            for _, a, moved, back, b in tries:
                 if budget <= 0:
                     break
-                us = u if isinstance(u, tuple) else (u,)
-                ga = [x for x in groups[a] if x not in us] + ([w] if w is not None else [])
-                gb = [x for x in groups[b] if x != w] + list(us)
+                us = moved if isinstance(moved, tuple) else (moved,)
+                ga = [x for x in groups[a] if x not in us] + ([back] if back is not None else [])
+                gb = [x for x in groups[b] if x != back] + list(us)
                 # A customer a's route leaves out is dropped from a at no cost.
-                keep_a = w is None and not set(us) & set(routes[a].served)
+                keep_a = back is None and not set(us) & set(routes[a].served)
                 ra, work_a = (routes[a], 0) if keep_a else solve(a, ga)
                 rb, work_b = solve(b, gb)
                 budget -= work_a + work_b  # only new exact solves spend budget

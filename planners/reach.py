@@ -27,6 +27,10 @@ import numpy as np
 from planners.problem import NodeKind, ProblemData
 from planners.routing import EPS, _shortest, route_group
 
+# A heap entry of the walk search: (lower bound of the walk's time, tie, t, E, h, node,
+# phase, parent entry)
+_Entry = tuple[float, int, float, float, float, int, int, "_Entry | None"]
+
 
 def unservable_customers(problem: ProblemData) -> tuple[int, ...]:
     """Customers that no walk of a fully charged vehicle serves and brings back by the limit
@@ -101,14 +105,15 @@ def _walk_through(
         [[] for _ in range(n)] for _ in range(2)
     ]
     # Heap entries: (lower bound of the walk's time, tie, t, E, h, node, phase, parent entry).
-    start = (0.0, 0, 0.0, 0.0, b0, depot, 0, None)
+    start: _Entry = (0.0, 0, 0.0, 0.0, b0, depot, 0, None)
     heap = [start]
     tie = 1
     while heap:
         entry = heapq.heappop(heap)
         _, _, t, e, h, v, phase, _ = entry
         if phase == 1 and v == depot:
-            path, x = [], entry
+            path: list[int] = []
+            x: _Entry | None = entry
             while x is not None:
                 path.append(x[5])
                 x = x[7]
