@@ -1,23 +1,14 @@
 """Test-only fault injection: a run task that pauses between two days, or a worker that dies.
 
-The service's tests of cancels, take-overs and locked databases need a run that is
-*certainly* still running, or a worker that dies at a known day; without this they raced the
-engine (and skipped when they lost). ``HIERCTL_TEST_FAULT`` is read by the run task on the
-Dask worker (:mod:`app.runner`), from the worker's own environment: it is no setting of the
-service, no field of a run's config (so no result or digest sees it), and nothing the API
-accepts can set it. Leave it unset outside tests.
-
-Its value is rules separated by commas, each ``ACTION@day=D`` with optional ``@seed=S`` and
-``@run=ID`` (only runs of that seed, of that id) and ``@until=PATH``, applied between day D
-and day D + 1 (D = the day before the run's first: after its start, before any day), never
-after the run's last day:
-
-- ``pause@day=D``: the task waits, its lease renewed and the run ``running``, until the file
-  PATH exists, a cancel is requested, its worker closes or its lease is lost;
-- ``crash@day=D``: on the run's first claim since queued only, the worker process kills itself with
-  SIGKILL (no cleanup, as the OOM killer would); the run is then taken over and resumed.
-
-Example: ``HIERCTL_TEST_FAULT=crash@day=2@seed=902,pause@day=1@seed=904@until=/tmp/go``.
+``HIERCTL_TEST_FAULT`` is read by the run task from its Dask worker's environment: no service
+setting, no run config field (no result or digest sees it), nothing the API can set. Rules,
+comma-separated: ``pause@day=D`` (after day D the task waits, its lease renewed, until the
+``@until=PATH`` file exists, a cancel is requested, its worker closes or its lease is lost)
+and ``crash@day=D`` (after day D, on the run's first claim since queued, the worker kills
+itself with SIGKILL), each limited by ``@seed=S`` and ``@run=ID`` if given. D is the day
+before the run's first for "after its start"; no rule applies after its last day. Why and
+how the tests use it: docs/service.md, *Tests*. Example:
+``HIERCTL_TEST_FAULT=crash@day=2@seed=902,pause@day=1@seed=904@until=/tmp/go``.
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ one side derives or that are wall times (present on both, their values differ pe
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Any
 
@@ -16,6 +17,10 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli
+from app.db.models import PlanStopRow
+from app.schemas.days import StopOut
+from planners.signals import Stop
+from sim.results import PlanRecord, plain
 from tests.app.conftest import finished, wait_for
 
 RUN = {"preset": "small", "seed": 1, "days": 2}
@@ -54,6 +59,15 @@ def same(got: Any, want: Any, where: str) -> None:
         assert got == pytest.approx(want, abs=TOL), where
     else:
         assert got == want, where
+
+
+def test_a_plan_stop_has_one_shape_in_the_engine_the_store_and_the_api() -> None:
+    """π1's Stop is what results.json writes by column, the store's row and the wire."""
+    fields = {f.name for f in dataclasses.fields(Stop)}
+    assert set(StopOut.model_fields) == fields
+    assert {c.name for c in PlanStopRow.__table__.columns} - {"id", "plan_id", "seq"} == fields
+    record = plain(PlanRecord(0.0, "day start", (Stop(0, 100.0, 0.0),), [], True))
+    assert {"nodes" if f == "node" else f for f in fields} <= set(record)
 
 
 def test_the_api_serves_every_field_of_results_json(server, results) -> None:
