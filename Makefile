@@ -19,7 +19,7 @@ test: dev
 lint:
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy  # strict on planners/ ([tool.mypy] in pyproject.toml)
+	$(VENV)/bin/mypy  # strict on planners/ and controllers/ ([tool.mypy] in pyproject.toml)
 
 # Regenerate the pinned lock files from pyproject.toml.
 lock:
