@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +13,7 @@ from controllers.batch import analytic_min_time
 from controllers.dynamics import SOC, Constraints
 from controllers.settings import Level0Settings
 from controllers.signals import EdgeTrajectory
+from sim.drive import drive_steps
 from sim.plant import Plant
 
 
@@ -87,17 +88,14 @@ def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = N
         plan = agent.begin_edge("edge", x, goal, cfg.soc_ref, cfg.v_max, cfg.time_budget)
         xs, us, ms, arr_step, arr_soc = [x], [], [], [], []
         stranded = False
-        for _ in range(s.max_steps):
-            if agent.is_arrived(x):
-                break
-            t0 = time.perf_counter()
-            u, pi0 = agent.step(x)
-            ms.append((time.perf_counter() - t0) * 1e3)
-            arr_step.append(pi0.arrival_step)
-            arr_soc.append(pi0.soc_arrival)
-            x = plant.step(x, u)
+        # the engine's loop (sim/drive.py), here capped at max_steps
+        for step in itertools.islice(drive_steps(agent, plant, x), s.max_steps):
+            ms.append(step.step_s * 1e3)
+            arr_step.append(step.pi0.arrival_step)
+            arr_soc.append(step.pi0.soc_arrival)
+            x = step.x
             xs.append(x)
-            us.append(u)
+            us.append(step.u)
             if x[SOC] <= 0.0:  # an empty battery strands the vehicle here, as in the engine
                 stranded = True
                 break

@@ -23,6 +23,7 @@ from controllers.dynamics import SOC, Constraints
 from controllers.signals import EdgeTrajectory
 from planners.charging import charge_at
 from planners.signals import EdgeObservation, Stop, VehiclePlan
+from sim.drive import drive_steps
 from sim.plant import Plant
 from sim.results import PlanRecord, Trace, Traversal, VehicleDay, Visit
 from sim.world import NodeKind, World
@@ -178,18 +179,11 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
     xs, us = [x.copy()], []
     arrived = False
     rest, restarts, fallbacks_before = 0, 0, 0
-    while True:
-        t0 = time.perf_counter()
-        if agent.is_arrived(x):
-            ctx.timers["level0"] += time.perf_counter() - t0
-            arrived = True
-            break
-        u, pi0 = agent.step(x)
-        t1 = time.perf_counter()
-        x = day.x = plant.step(x, u)
-        t2 = time.perf_counter()
-        ctx.timers["level0"] += t1 - t0
-        ctx.timers["plant"] += t2 - t1
+    for step in drive_steps(agent, plant, x):
+        u, pi0 = step.u, step.pi0
+        x = day.x = step.x
+        ctx.timers["level0"] += step.level0_s
+        ctx.timers["plant"] += step.plant_s
         if ctx.record_traces:
             buf.add(day.now(), xs[-1], (float(u[0]), float(u[1])), edge,
                     (leg_start + pi0.arrival_step * dt, pi0.soc_arrival))  # fmt: skip
@@ -215,6 +209,8 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
         if day.now() > cfg.time_limit + 1e-9:
             day.late = True
             break
+    else:
+        arrived = True  # the steps ended at the node
     states, inputs = np.array(xs), np.array(us, dtype=float).reshape(-1, 2)
     fallbacks = agent.dm0.counters.total + fallbacks_before
     t0 = time.perf_counter()
