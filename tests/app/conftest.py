@@ -1,4 +1,6 @@
-"""A real uvicorn process (``hierctl serve``) on a free port, on SQLite or PostgreSQL."""
+"""The service under test: a real uvicorn process (``hierctl serve``) on a free port for the
+end-to-end tests, or the app in this process (FastAPI's TestClient) for the contract tests;
+each on SQLite or PostgreSQL."""
 
 from __future__ import annotations
 
@@ -9,13 +11,17 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
 import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.pool import NullPool
+from starlette.testclient import TestClient
 
+from app.main import create_app
+from app.settings import Settings
 from tests.db_backends import BACKENDS, db_url, fresh_database, module_db_url
 
 __all__ = ["db_url", "module_db_url"]  # fixtures for every test module under tests/app
@@ -124,11 +130,12 @@ class Server:
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
-    """Every test on ``server`` runs once per backend (ids ``sqlite``, ``postgresql``); a
-    module may narrow that with ``SERVER_BACKENDS = ["sqlite"]``."""
-    if "server" in metafunc.fixturenames:
-        backends = getattr(metafunc.module, "SERVER_BACKENDS", BACKENDS)
-        metafunc.parametrize("server", backends, indirect=True, scope="module")
+    """Every test on ``server`` or ``app_server`` runs once per backend (ids ``sqlite``,
+    ``postgresql``); a module may narrow that with ``SERVER_BACKENDS = ["sqlite"]``."""
+    for name in ("server", "app_server"):
+        if name in metafunc.fixturenames:
+            backends = getattr(metafunc.module, "SERVER_BACKENDS", BACKENDS)
+            metafunc.parametrize(name, backends, indirect=True, scope="module")
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +159,44 @@ def server(
             yield srv
         finally:
             srv.stop()
+
+
+class InProcess:
+    """The app in this process through FastAPI's TestClient, its lifespan run (the database
+    upgraded, an embedded Dask cluster of one worker, the planner pool): the server of the
+    contract tests, with :class:`Server`'s ``client()`` but no uvicorn process or socket."""
+
+    def __init__(self, settings: Settings) -> None:
+        self._client = TestClient(create_app(settings), base_url="http://testserver/api/v1")
+
+    def __enter__(self) -> InProcess:
+        self._client.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._client.__exit__(*exc)
+
+    @contextmanager
+    def client(self) -> Iterator[httpx.Client]:
+        yield self._client
+
+
+@pytest.fixture(scope="module")
+def app_server(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[InProcess]:
+    """The app in-process, one per module and backend (as ``server``)."""
+    backend = getattr(request, "param", "sqlite")
+    data_dir = tmp_path_factory.mktemp("hierctl-app")
+    with fresh_database(backend, data_dir) as url:
+        settings = Settings(
+            data_dir=data_dir,
+            database_url=None if backend == "sqlite" else url,
+            run_workers=1,
+            **getattr(request.module, "APP_SETTINGS", {}),
+        )
+        with InProcess(settings) as srv:
+            yield srv
 
 
 def wait_for(client: httpx.Client, run_id: int, pred, timeout: float = 300.0) -> dict:

@@ -1,4 +1,5 @@
-"""/findings against a real uvicorn process: the paper's checks on stored runs of one world."""
+"""/findings in-process (TestClient: the app_server fixture): the paper's checks on stored
+runs of one world."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from tests.worlds import TINY_RUN
 
 
 @pytest.fixture(scope="module")
-def trio(server) -> dict[str, int]:
+def trio(app_server) -> dict[str, int]:
     """P_E 0.95 and 0.5 planned once a day and P_E 0.5 on_divergence, one world, 3 days."""
     roles = {
         "pe095": (0.95, "never"),
@@ -18,7 +19,7 @@ def trio(server) -> dict[str, int]:
         "on_divergence": (0.5, "on_divergence"),
     }
     ids = {}
-    with server.client() as c:
+    with app_server.client() as c:
         for role, (p_e, replan) in roles.items():
             body = {**TINY_RUN, "days": 3, "p_e": p_e, "replan": replan}
             r = c.post("/runs", json=body)
@@ -40,8 +41,8 @@ def _outline_from_days(client, run_id: int) -> RunOutline:
     )
 
 
-def test_findings_of_three_runs_match_their_days(server, trio) -> None:
-    with server.client() as c:
+def test_findings_of_three_runs_match_their_days(app_server, trio) -> None:
+    with app_server.client() as c:
         r = c.get("/findings", params=trio)
         assert r.status_code == 200, r.text
         got = r.json()
@@ -58,8 +59,8 @@ def test_findings_of_three_runs_match_their_days(server, trio) -> None:
     assert two["passed"]["ondiv"] is None and two["measured"]["ondiv"] == "no on_divergence run"
 
 
-def test_findings_name_the_run_at_fault(server, trio) -> None:
-    with server.client() as c:
+def test_findings_name_the_run_at_fault(app_server, trio) -> None:
+    with app_server.client() as c:
         body = {**TINY_RUN, "seed": 2, "days": 1, "p_e": 0.5, "replan": "never"}
         other = c.post("/runs", json=body)
         wait_for(c, other.json()["id"], finished)

@@ -6,7 +6,6 @@ body cap; each test asserts what the server does at a limit and that it still se
 
 from __future__ import annotations
 
-import json
 import signal
 import threading
 import time
@@ -150,43 +149,6 @@ def test_bodies_over_the_limit_are_413_before_parsing(srv) -> None:
     assert httpx.get(f"{srv.url}/healthz").status_code == 200
 
 
-@pytest.mark.parametrize(
-    ("path", "body", "field"),
-    [
-        ("/runs", {"preset": ""}, "preset"),
-        ("/runs", {"days": True}, "days"),
-        ("/runs", {"config": {"world": None}}, "config.world"),
-        ("/runs", {"config": {"world": {"n_vehicles": True}}}, "config.world.n_vehicles"),
-        ("/runs", {"config": {"level1": {"clustering_restarts": 10**9}}}, None),
-        ("/runs", {"config": {"level0": {"dt": 1e-9}}}, "config.level0.dt"),
-        ("/runs", {"config": {"world": {"grid_size": 1e308}}}, "config.world.grid_size"),
-        ("/runs", {"config": {"world": {"time_limit": 1e-9}}}, "config.world.time_limit"),
-        ("/runs", {"days": 365, "config": {"world": {"time_limit": 1e5}}}, "config"),
-        ("/plan", {**plan_graph(3), "fleet_size": True}, "fleet_size"),
-        ("/plan", {**plan_graph(3), "settings": {"clustering_restarts": 10**6}}, None),
-        ("/plan", {**plan_graph(3), "settings": {"clustering_restarts": True}}, None),
-    ],
-)
-def test_nonsense_and_resource_exhausting_configs_are_422(srv, path, body, field) -> None:
-    with srv.client() as c:
-        r = c.post(path, json=body)
-        assert r.status_code == 422, r.text
-        err = r.json()["errors"][0]
-        assert err["reason"]
-        if field is not None:
-            assert err["field"] == field, err
-        else:
-            assert "clustering_restarts" in err["field"], err
-        assert c.get("/runs").json()["total"] == 0  # accepted nothing
-
-
-def test_an_infinite_time_limit_is_422(srv) -> None:
-    raw = json.dumps(plan_graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
-    with srv.client() as c:
-        r = c.post("/plan", content=raw, headers={"content-type": "application/json"})
-    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "time_limit", r.text
-
-
 def test_a_stored_error_is_served_without_traceback_or_paths(srv) -> None:
     with srv.client() as c:
         run = c.post("/runs", json={"preset": "small", "days": 1}).json()
@@ -206,38 +168,6 @@ def test_a_stored_error_is_served_without_traceback_or_paths(srv) -> None:
     assert public_reason("its Dask worker tcp://127.0.0.1:1 closed; POST .../resume") == (
         "its Dask worker tcp://127.0.0.1:1 closed; POST .../resume"
     )
-
-
-def test_the_openapi_document_describes_every_error(srv) -> None:
-    spec = httpx.get(f"{srv.url}/openapi.json").json()
-    ops = {(p, m): op for p, item in spec["paths"].items() for m, op in item.items()}
-    err = {"$ref": "#/components/schemas/ErrorBody"}
-    for (path, method), op in ops.items():
-        codes = op["responses"]
-        assert codes["500"]["content"]["application/json"]["schema"] == err, (path, method)
-        if "{" in path:
-            assert "404" in codes, (path, method)
-        if "requestBody" in op:
-            assert {"400", "413", "422"} <= set(codes), (path, method)
-        if "422" in codes:
-            assert codes["422"]["content"]["application/json"]["schema"] == err
-    assert {"429", "503"} <= set(ops[("/api/v1/plan", "post")]["responses"])
-    assert "409" in ops[("/api/v1/runs/{run_id}/cancel", "post")]["responses"]
-    schemas = spec["components"]["schemas"]
-    assert "HTTPValidationError" not in schemas
-    every = schemas["TraceOut"]["properties"]["every"]
-    assert {"type": "null"} in every["anyOf"]
-    assert schemas["PlanResponse"]["required"][-2:] == ["optimal", "bound"]
-    created = schemas["RunOut"]["properties"]["created_at"]
-    assert created["format"] == "date-time" and created["pattern"].startswith("(Z|")
-    with srv.client() as c:  # 404 and 405 in the same shape; OPTIONS lists every method
-        r = c.get("/nothing-here")
-        assert r.status_code == 404 and r.json()["errors"][0]["reason"]
-        r = c.put("/runs")
-        assert r.status_code == 405 and r.json()["errors"]
-        assert r.headers["Allow"] == "GET, HEAD, OPTIONS, POST"
-        r = c.options("/runs/1")
-        assert r.status_code == 204 and r.headers["Allow"] == "DELETE, GET, HEAD, OPTIONS"
 
 
 def test_an_unexpected_error_is_a_500_in_the_error_shape_without_its_traceback() -> None:

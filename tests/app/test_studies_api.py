@@ -1,5 +1,6 @@
-"""/api/v1/studies on a real server (SQLite and PostgreSQL): launch, progress, statistics,
-the same spec again, 422s naming the field, cancel, resume and delete."""
+"""/api/v1/studies in-process (TestClient: the app_server fixture; SQLite and PostgreSQL):
+launch, progress, statistics, the same spec again, 422s naming the field, cancel, resume and
+delete."""
 
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ def _wait(c: httpx.Client, sid: int, pred, timeout: float = 180.0) -> dict:
         time.sleep(0.2)
 
 
-def test_a_study_runs_and_serves_its_statistics(server) -> None:
-    with server.client() as c:
+def test_a_study_runs_and_serves_its_statistics(app_server) -> None:
+    with app_server.client() as c:
         r = c.post("/studies", json=STUDY)
         assert r.status_code == 202, r.text
         sid = r.json()["id"]
@@ -50,8 +51,8 @@ def test_a_study_runs_and_serves_its_statistics(server) -> None:
         assert c.get(f"/runs/{rows[0]['run_id']}").status_code == 404
 
 
-def test_bad_studies_are_422_naming_the_field(server) -> None:
-    with server.client() as c:
+def test_bad_studies_are_422_naming_the_field(app_server) -> None:
+    with app_server.client() as c:
         cases = [
             ({**STUDY, "p_e": [0.5, 1.5]}, "p_e"),
             ({**STUDY, "seeds": "0-x"}, "seeds"),
@@ -70,8 +71,8 @@ def test_bad_studies_are_422_naming_the_field(server) -> None:
         assert c.get("/studies/999999").status_code == 404
 
 
-def test_cancel_then_resume_then_delete(server) -> None:
-    with server.client() as c:
+def test_cancel_then_resume_then_delete(app_server) -> None:
+    with app_server.client() as c:
         sid = c.post("/studies", json={**STUDY, "seeds": "5-6", "days": 200}).json()["id"]
         _wait(c, sid, lambda s: s["progress"]["days_done"] >= 1)
         assert c.delete(f"/studies/{sid}").status_code == 409  # runs active

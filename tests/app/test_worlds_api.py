@@ -1,5 +1,6 @@
-"""/api/v1/worlds on a real server (SQLite and PostgreSQL): upload in every format, list,
-get, 422s naming the field and line, 404s, and runs on a stored world."""
+"""/api/v1/worlds in-process (TestClient: the app_server fixture; SQLite and PostgreSQL):
+upload in every format, list, get, 422s naming the field and line, 404s, and runs on a stored
+world."""
 
 from __future__ import annotations
 
@@ -19,8 +20,8 @@ def _upload(c, text: str, **extra) -> dict:
     return r.json()
 
 
-def test_upload_list_and_get_a_world_in_every_format(server) -> None:
-    with server.client() as c:
+def test_upload_list_and_get_a_world_in_every_format(app_server) -> None:
+    with app_server.client() as c:
         tiny = _upload(c, TINY)
         assert (tiny["source"], tiny["name"], tiny["seed"]) == ("toml", "tiny", None)
         assert (tiny["n_customers"], tiny["n_chargers"], tiny["n_vehicles"]) == (4, 1, 2)
@@ -52,7 +53,7 @@ def _line(text: str, needle: str) -> int:
     return next(n for n, line in enumerate(text.splitlines(), start=1) if needle in line)
 
 
-def test_bad_uploads_are_422_naming_field_and_line(server) -> None:
+def test_bad_uploads_are_422_naming_field_and_line(app_server) -> None:
     bad_x = TINY.replace("x = 90.0", 'x = "east"')
     bad_evrp = (DATA / "tiny.evrp").read_text().replace("6\n7\n", "6\n6\n")
     assert bad_evrp.splitlines()[26] == "6"  # line 27: the second 6
@@ -65,7 +66,7 @@ def test_bad_uploads_are_422_naming_field_and_line(server) -> None:
         ({"format": "toml"}, "text", "Field required"),
         ({"text": 3}, "text", "valid string"),
     ]
-    with server.client() as c:
+    with app_server.client() as c:
         for body, field, reason in cases:
             r = c.post("/worlds", json=body)
             assert r.status_code == 422, (body, r.text)
@@ -80,8 +81,8 @@ def test_bad_uploads_are_422_naming_field_and_line(server) -> None:
         assert r.json()["detail"] == "text: 61 customers; at most 60 on this server"
 
 
-def test_a_run_on_a_stored_world(server) -> None:
-    with server.client() as c:
+def test_a_run_on_a_stored_world(app_server) -> None:
+    with app_server.client() as c:
         world = _upload(c, TINY)
         r = c.post("/runs", json={"world_id": world["id"], "days": 1, "seed": 4})
         assert r.status_code == 202, r.text
@@ -123,8 +124,8 @@ def test_a_run_on_a_stored_world(server) -> None:
             assert err["field"] == field and reason in err["reason"], (body, err)
 
 
-def test_generated_worlds_are_listed_with_their_seed(server) -> None:
-    with server.client() as c:
+def test_generated_worlds_are_listed_with_their_seed(app_server) -> None:
+    with app_server.client() as c:
         r = c.post("/runs", json={"preset": "small", "days": 1, "seed": 11})
         assert r.status_code == 202, r.text
         wid = r.json()["world_id"]
