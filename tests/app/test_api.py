@@ -572,9 +572,10 @@ def test_racing_deletes_and_cancels_are_409s_and_404s_never_500s(server) -> None
 
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
-        # paused after day 1 until cancelled (app/faults.py): still running when it arrives
+        # paused after day 1 until cancelled (app/faults.py): still running when it arrives;
+        # waited for at the pause itself (a cancel during day 1 may stop the run before it)
         run_id = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
-        wait_for(c, run_id, lambda r: r["status"] == "running")
+        wait_for(c, run_id, lambda r: r["status"] == "running" and r["progress"]["days_done"] == 1)
         # a running run cannot be deleted (checked before the cancel: once cancel is asked the
         # run may stop between two requests, and a stopped run may be deleted)
         assert c.delete(f"/runs/{run_id}").status_code == 409
