@@ -65,8 +65,12 @@ def fresh_database(backend: str, tmp_dir: Path) -> Iterator[str]:
             with admin.connect() as conn:
                 conn.execute(
                     text(
+                        # our own sessions only: an autovacuum worker on the database runs
+                        # as the superuser, which this role may not terminate (CI saw it);
+                        # DROP DATABASE stops autovacuum itself
                         "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
-                        "WHERE datname = :name AND pid <> pg_backend_pid()"
+                        "WHERE datname = :name AND pid <> pg_backend_pid() "
+                        "AND usename = current_user"
                     ),
                     {"name": name},
                 )
