@@ -211,5 +211,16 @@ def wait_for(client: httpx.Client, run_id: int, pred, timeout: float = 300.0) ->
         time.sleep(0.1)
 
 
+def finished_run(srv: Server | InProcess, body: dict) -> dict:
+    """POST ``body`` as a run (202, its Location), wait for it to end; it must succeed."""
+    with srv.client() as c:
+        r = c.post("/runs", json=body)
+        assert r.status_code == 202, r.text
+        assert r.headers["location"] == f"/api/v1/runs/{r.json()['id']}"
+        run = wait_for(c, r.json()["id"], finished)
+    assert run["status"] == "succeeded", run["error"]
+    return run
+
+
 def finished(run: dict) -> bool:
     return run["status"] not in ("queued", "running")

@@ -17,7 +17,7 @@ import pytest
 
 from sim.engine import Engine
 from sim.presets import preset
-from tests.app.conftest import Server, finished, wait_for
+from tests.app.conftest import Server, finished, finished_run, wait_for
 from tests.worlds import TINY_RUN, TINY_WORLD
 
 SMALL = {**TINY_RUN, "days": 3}
@@ -46,13 +46,7 @@ def reference():
 
 @pytest.fixture(scope="module")
 def first_run(server):
-    with server.client() as c:
-        r = c.post("/runs", json=SMALL)
-        assert r.status_code == 202, r.text
-        assert r.headers["location"] == f"/api/v1/runs/{r.json()['id']}"
-        run = wait_for(c, r.json()["id"], finished)
-    assert run["status"] == "succeeded", run["error"]
-    return run
+    return finished_run(server, SMALL)
 
 
 def _events(

@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from tests.app.conftest import finished, wait_for
+from tests.app.conftest import finished, finished_run, wait_for
 from tests.app.plan_bodies import plan_graph
 from tests.worlds import TINY_RUN
 
@@ -19,13 +19,7 @@ SMALL = {**TINY_RUN, "days": 3}
 
 @pytest.fixture(scope="module")
 def first_run(app_server):
-    with app_server.client() as c:
-        r = c.post("/runs", json=SMALL)
-        assert r.status_code == 202, r.text
-        assert r.headers["location"] == f"/api/v1/runs/{r.json()['id']}"
-        run = wait_for(c, r.json()["id"], finished)
-    assert run["status"] == "succeeded", run["error"]
-    return run
+    return finished_run(app_server, SMALL)
 
 
 def test_config_overrides_any_field_and_top_level_fields_win(app_server) -> None:
