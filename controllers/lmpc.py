@@ -106,6 +106,7 @@ class LMPC:
             + s.soc_slack_weight * eps
         )
         self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
+        self.cold_retries = 0  # failed hot starts solved again cold (see solve)
         self.w_slack = np.zeros(3)  # warm start of [σ, ε]
         self.predict = ca.Function("predict", [w, p], [x.T])
         if s.backend == "rti":
@@ -224,6 +225,15 @@ class LMPC:
         self._x_out[:] = np.asarray(x_dm).ravel(order="F")
         return None
 
+    def _first_quiet_iteration(self) -> str | None:
+        """``_rti_iteration``, silencing qpOASES's banner at a fresh solver's first call."""
+        if not self._fresh:
+            return self._rti_iteration()
+        with _quiet():
+            failure = self._rti_iteration()
+        self._fresh = False
+        return failure
+
     def solve(
         self, w0: np.ndarray, p: np.ndarray, bounds: tuple[np.ndarray, ...], iterations: int
     ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -239,12 +249,17 @@ class LMPC:
                 w = w0
                 for _ in range(iterations):
                     a_w[:] = w
-                    if self._fresh:
-                        with _quiet():
-                            failure = self._rti_iteration()
-                        self._fresh = False
-                    else:
-                        failure = self._rti_iteration()
+                    failure = self._first_quiet_iteration()
+                    if failure is not None and self.settings.qp_solver == "qpoases":
+                        # A hot start can fail where the QP itself is fine: on short edges
+                        # left at rest with a sharp turn, the working set carried over broke
+                        # qpOASES's TQ factorisation ("abnormal termination", measured). The
+                        # same QP cold, on a fresh solver (the failure poisoned the old one's
+                        # memory anyway), solved every such case seen; a failure of the
+                        # cold solve is the QP's own.
+                        self._build_step()
+                        self.cold_retries += 1
+                        failure = self._first_quiet_iteration()
                     if failure is not None:
                         self.last_failure = failure
                         if self.settings.qp_solver == "qpoases":

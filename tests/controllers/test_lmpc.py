@@ -1,8 +1,11 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from controllers.dm0 import DecisionMaker0
 from controllers.dynamics import Constraints
+from controllers.lmpc import LMPC
 from controllers.settings import Level0Settings
 from sim.plant import Plant
 
@@ -75,5 +78,36 @@ def test_failed_qp_is_reported_and_the_solver_rebuilt(qp_solver: str) -> None:
     before = lm.rebuilds
     w, x, ok = lm.solve(w0, p, (lbg, ubg, lbw, ubw), 1)
     assert not ok and np.array_equal(w, w0) and x.shape == (0, 5)
-    assert lm.rebuilds == before + (qp_solver == "qpoases")  # qpOASES's poisoned memory
+    # qpOASES: rebuilt for the cold retry and again after it failed too (poisoned memory)
+    assert lm.rebuilds == before + 2 * (qp_solver == "qpoases")
+    assert lm.cold_retries == (qp_solver == "qpoases")
     assert lm.solve(w0, p, bounds, 1)[2]  # the rebuilt solver works again
+
+
+def test_a_failed_hot_start_is_solved_again_cold() -> None:
+    """The first control step of edge 6→5 (small preset, seed 0, day 2, vehicle 1, batch on
+    fatrop): 2.5 s long, left at rest 1.66 rad off its heading. In the third of the eight SQP
+    iterations qpOASES's hot start ended in "abnormal termination due to TQ factorisation"
+    and the step fell back to the shifted plan; the same QP cold, on a fresh solver, solves."""
+    data = np.load(Path(__file__).parent.parent / "data" / "lmpc_hot_start_failure.npz")
+    w0, p = data["w0"], data["p"]
+    bounds = tuple(data[k] for k in ("lbg", "ubg", "lbw", "ubw"))
+    lm = LMPC(Level0Settings())
+    # the case still is one: hot-started iterations alone fail (no retry)
+    lm._args[1][:] = p
+    for dst, src in zip(lm._args[2:], bounds, strict=True):
+        dst[:] = src
+    w, failures = w0, []
+    for _ in range(8):
+        lm._args[0][:] = w
+        failures.append(lm._first_quiet_iteration())
+        if failures[-1] is not None:
+            break
+        w = lm._w_out.copy()
+    assert failures[-1] is not None and len(failures) < 8
+    fresh = LMPC(Level0Settings())
+    w, x, ok = fresh.solve(w0, p, bounds, 8)
+    assert ok and fresh.cold_retries == 1
+    assert np.all(np.isfinite(w)) and x.shape == (fresh.n + 1, 5)
+    # the plan it returns is a real one: it turns towards the node and speeds up
+    assert x[-1, 3] > 1.0 and abs(x[-1, 2]) < abs(x[0, 2])
