@@ -262,15 +262,16 @@ def main(days: int = 1) -> None:
         machine_line(),
         "",
         f"The LMPC solves of {days} `paper` day(s) ({len(solves)} control steps, P_E 0.95), "
-        "recorded with the default qpOASES and replayed in order on each back end (the "
-        "departures' resets included). |Δw| = largest difference of the solution from the "
-        "recorded one (inputs, λ, σ, ε), over the steps both solved; CPU per control step "
+        "recorded with the default qpOASES and replayed in order on each back end, one LMPC per "
+        "vehicle (the departures' resets included). Largest Δw = the largest difference of the "
+        "solution from the recorded one (inputs, λ, σ, ε), over the steps both solved; CPU per "
+        "control step "
         "(the first step of an edge takes 8 SQP iterations, the others 1). HPIPM takes the "
         "QP lifted stage by stage (module docstring) and is called directly: inside the fused "
         "MX Function CasADi 3.8.2's interface segfaults. 1-minute load average "
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.",
         "",
-        "| QP solver | steps | failed | max |Δw| median / p99 / max | CPU per step [µs] "
+        "| QP solver | steps | failed | largest Δw: median / p99 / max | CPU per step [µs] "
         "| solver iterations (median) |",
         "|---|---|---|---|---|---|",
         *rows,
