@@ -35,6 +35,9 @@ def one(cfg: RunConfig, solver: str) -> tuple[float, RunResult]:
 
 
 def agreement(a: RunResult, b: RunResult) -> str:
+    """Whether the two runs agree: served per vehicle and day, executed times, and the visit
+    SOCs of the vehicle-days that visit the same nodes in the same order (on another route a
+    SOC difference says nothing)."""
     served = [[v.customers_served for v in d.vehicles] for d in a.days] == [
         [v.customers_served for v in d.vehicles] for d in b.days
     ]
@@ -43,18 +46,18 @@ def agreement(a: RunResult, b: RunResult) -> str:
     if len(ta) != len(tb):
         return f"served per day {'equal' if served else 'differ'}; other traversals"
     times = int(np.sum(np.abs(np.array(ta) - np.array(tb)) > 1e-9))
-    soc = max(
-        (
-            abs(x.soc - y.soc)
-            for da, db in zip(a.days, b.days, strict=True)
-            for va, vb in zip(da.vehicles, db.vehicles, strict=True)
-            for x, y in zip(va.visits, vb.visits, strict=False)
-        ),
-        default=0.0,
-    )
+    soc, rerouted = 0.0, 0
+    for da, db in zip(a.days, b.days, strict=True):
+        for va, vb in zip(da.vehicles, db.vehicles, strict=True):
+            if [x.node for x in va.visits] != [y.node for y in vb.visits]:
+                rerouted += 1
+                continue
+            for x, y in zip(va.visits, vb.visits, strict=True):
+                soc = max(soc, abs(x.soc - y.soc))
     return (
         f"served per day {'equal' if served else 'differ'}; {times} executed times differ; "
-        f"visit SOC within {soc:.4f}"
+        f"{rerouted} vehicle-days on other routes; on the same routes visit SOC within "
+        f"{soc:.4f}"
     )
 
 

@@ -225,8 +225,9 @@ class LMPC:
         self._x_out[:] = np.asarray(x_dm).ravel(order="F")
         return None
 
-    def _first_quiet_iteration(self) -> str | None:
-        """``_rti_iteration``, silencing qpOASES's banner at a fresh solver's first call."""
+    def _iterate(self) -> str | None:
+        """One SQP iteration (``_rti_iteration``), silencing qpOASES's banner at a fresh
+        solver's first call."""
         if not self._fresh:
             return self._rti_iteration()
         with _quiet():
@@ -249,7 +250,7 @@ class LMPC:
                 w = w0
                 for _ in range(iterations):
                     a_w[:] = w
-                    failure = self._first_quiet_iteration()
+                    failure = self._iterate()
                     if failure is not None and self.settings.qp_solver == "qpoases":
                         # A hot start can fail where the QP itself is fine: on short edges
                         # left at rest with a sharp turn, the working set carried over broke
@@ -259,7 +260,7 @@ class LMPC:
                         # cold solve is the QP's own.
                         self._build_step()
                         self.cold_retries += 1
-                        failure = self._first_quiet_iteration()
+                        failure = self._iterate()
                     if failure is not None:
                         self.last_failure = failure
                         if self.settings.qp_solver == "qpoases":

@@ -100,7 +100,7 @@ def test_a_failed_hot_start_is_solved_again_cold() -> None:
     w, failures = w0, []
     for _ in range(8):
         lm._args[0][:] = w
-        failures.append(lm._first_quiet_iteration())
+        failures.append(lm._iterate())
         if failures[-1] is not None:
             break
         w = lm._w_out.copy()
