@@ -26,7 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from controllers.dynamics import NU, NX, SOC, THETA, Constraints, V, euler_step
+from controllers.dynamics import NU, NX, SOC, THETA, Constraints, V, euler_floats, euler_step
 from controllers.settings import Level0Settings
 
 _SOC_OFF = -1e6  # soc_ref value that switches the SOC constraint off
@@ -348,9 +348,11 @@ class BatchOCP:
             np.column_stack([np.diff(interp[:, V]) / dt, np.diff(interp[:, THETA]) / dt])
         )
         # re-simulate on the dt grid so the safe set holds states the dt-Euler model can follow
-        states = np.empty_like(interp)
-        states[0] = interp[0]
-        for i in range(k):
-            states[i + 1] = euler_step(states[i], inputs[i], alpha, dt)
+        z, y, theta, v, soc = interp[0].tolist()
+        rows = [(z, y, theta, v, soc)]
+        for a, delta in inputs.tolist():  # on floats: numpy's per-call cost, ~100 steps an edge
+            z, y, theta, v, soc = euler_floats(z, y, theta, v, soc, a, delta, alpha, dt)
+            rows.append((z, y, theta, v, soc))
+        states = np.array(rows)
         states[-1, V] = 0.0
         return states, inputs

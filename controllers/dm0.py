@@ -167,12 +167,13 @@ class DecisionMaker0:
         if not self._active:
             raise RuntimeError("step: call begin_edge first")
         s, k = self.settings, self._k
-        x = self._frame.to_edge(np.asarray(state, dtype=float))
+        x = self._frame.to_edge(state)
         ss_pts, val, lo = self._ss.local(self._query, s.ss_points, _NN_WEIGHTS)
-        lam0 = np.zeros(self.lmpc.k)
-        lam0[int(np.argmin(((ss_pts[:, :4] - self._query[:4]) ** 2).sum(axis=1)))] = 1.0
-        self._w[2 * s.horizon : 2 * s.horizon + self.lmpc.k] = lam0
-        p = self.lmpc.params(x, self._alpha, ss_pts, val, self._frame.length)
+        # λ warm start: all weight on the point nearest the query
+        lam0 = self._w[2 * s.horizon : 2 * s.horizon + self.lmpc.k]
+        lam0[:] = 0.0
+        lam0[int(self._ss.local_dist.argmin())] = 1.0
+        p = self.lmpc.fill_params(x, self._alpha, ss_pts, val, self._frame.length)
         iters = s.rti_first_iterations if k == 0 else s.rti_iterations
         t0 = time.perf_counter()
         if k in self.fail_steps:  # test hook: treat this step's solve as failed

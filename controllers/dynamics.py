@@ -58,7 +58,27 @@ def rhs(x: Any, u: Any, alpha: Any) -> Any:
 
 def euler_step(x: Any, u: Any, alpha: Any, dt: Any = DT) -> Any:
     """Euler discretisation of eq. (CTdyn): x⁺ = x + dt · f(x, u, α) (the paper's m̂0)."""
-    return x + dt * rhs(x, u, alpha)
+    if _is_symbolic(x, u, alpha, dt):
+        return x + dt * rhs(x, u, alpha)
+    z, y, theta, v, soc = map(float, x[:NX])
+    nxt = euler_floats(z, y, theta, v, soc, float(u[A]), float(u[DELTA]), float(alpha), float(dt))
+    return np.array(nxt)
+
+
+def euler_floats(
+    z: float, y: float, theta: float, v: float, soc: float, a: float, delta: float,
+    alpha: float, dt: float,
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """:func:`euler_step` on plain floats, the same operations in the same order (so the same
+    bits as ``x + dt * rhs(x, u, α)`` on arrays): the plant and the batch plan's resampling
+    step the model thousands of times a run, where numpy's per-call cost dominates."""
+    return (
+        z + dt * (v * math.cos(theta)),
+        y + dt * (v * math.sin(theta)),
+        theta + dt * delta,
+        v + dt * a,
+        soc + dt * (-alpha * v),
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -40,6 +40,12 @@ class EdgeFrame:
         c, s = self._cos, self._sin
         x = np.asarray(x, dtype=float)
         out = x.copy()
+        if x.ndim == 1:  # one state, every control step: on floats, the same operations
+            dz, dy = float(x[0]) - self.origin[0], float(x[1]) - self.origin[1]
+            out[0] = c * dz + s * dy
+            out[1] = -s * dz + c * dy
+            out[THETA] = wrap_angle(float(x[THETA]) - self.phi)
+            return out
         dz, dy = x[..., 0] - self.origin[0], x[..., 1] - self.origin[1]
         out[..., 0] = c * dz + s * dy
         out[..., 1] = -s * dz + c * dy

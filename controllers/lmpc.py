@@ -121,10 +121,12 @@ class LMPC:
             self._args = tuple(np.zeros(m) for m in sizes)
             self._w_out, self._x_out = np.zeros(self.nw), np.zeros(NX * (n + 1))
             self._bounds_in_args: tuple[np.ndarray, ...] | None = None
+            self._p = self._args[1]  # fill_params writes the parameters in place
             self._build_step()
         else:
             opts = {"print_time": False, **{f"ipopt.{a}": b for a, b in s.ipopt_options.items()}}
             opts.setdefault("ipopt.sb", "yes")
+            self._p = np.zeros(self.np)
             self._nlp = ca.nlpsol("lmpc_nlp", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
 
     def _build_step(self) -> None:
@@ -210,6 +212,19 @@ class LMPC:
     ) -> np.ndarray:
         return np.concatenate([x0, [alpha], ss.ravel(order="F"), val, [length]])
 
+    def fill_params(
+        self, x0: np.ndarray, alpha: float, ss: np.ndarray, val: np.ndarray, length: float
+    ) -> np.ndarray:
+        """:meth:`params` written into the one array the solver reads (the control step's
+        path: no new arrays); valid until the next call."""
+        p, k = self._p, self.k
+        p[:NX] = x0
+        p[NX] = alpha
+        p[NX + 1 : NX + 1 + NX * k].reshape(NX, k)[...] = ss.T  # column-major, as params
+        p[NX + 1 + NX * k : NX + 1 + (NX + 1) * k] = val
+        p[-1] = length
+        return p
+
     def _rti_iteration(self) -> str | None:
         """One SQP iteration from the arguments in ``_args`` into ``_w_out``/``_x_out``;
         returns None, or the QP solver's status if it failed."""
@@ -241,10 +256,11 @@ class LMPC:
         """Returns (w, predicted states (N+1, 5), success). Never raises on solver failure."""
         try:
             if self.settings.backend == "rti":
-                a_w, a_p, *a_b = self._args
-                a_p[:] = p
+                a_w, a_p = self._args[0], self._args[1]
+                if p is not a_p:  # fill_params wrote it there already
+                    a_p[:] = p
                 if bounds is not self._bounds_in_args:  # the same tuple all along an edge
-                    for dst, src in zip(a_b, bounds, strict=True):
+                    for dst, src in zip(self._args[2:], bounds, strict=True):
                         dst[:] = src
                     self._bounds_in_args = bounds
                 w = w0
@@ -278,7 +294,7 @@ class LMPC:
                 x = np.asarray(self.predict(w, p))
         except RuntimeError:
             return w0, np.empty((0, NX)), False
-        ok = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(x)))
+        ok = bool(np.isfinite(w).all() and np.isfinite(x).all())
         # the RTI step linearises the terminal constraint; accept only near-feasible iterates
         ok = ok and x[-1, V] >= -1e-3
         return w, x, ok

@@ -18,6 +18,8 @@ import numpy as np
 
 from controllers.dynamics import SOC, V
 
+_PAD = 1e150  # NN coordinate of the padding: its squared distance, ~1e300, is never nearest
+
 
 @dataclass(frozen=True, slots=True)
 class StoredTrajectory:
@@ -49,16 +51,22 @@ class SafeSet:
         self.length = 0.0  # edge length the stored trajectories were driven on [m]
         self.trajectories: list[StoredTrajectory] = []
         self._active: list[_Active] = []
-        # the active trajectories stacked (one NN distance pass per step instead of one each)
-        self._starts = np.zeros(0, dtype=np.intp)  # first row of each in the stack
-        self._lens = np.zeros(0, dtype=np.intp)  # rows of each
-        self._nn = np.zeros((0, 4))
-        self._states = np.zeros((0, 5))
+        # The active trajectories side by side, padded to one width: the NN coordinates
+        # transposed, (4, n_traj × width), so the weighted distance is four contiguous row
+        # operations (numpy's sum over a short last axis costs ~25 µs a step, measured); the
+        # padding lies _PAD away, so one argmin per row of (n_traj, width) finds each
+        # trajectory's nearest point.
+        self._nn_t = np.zeros((4, 0))
+        self._sq = np.zeros((4, 0))  # scratch of the per-coordinate terms
+        self._dist = np.zeros(0)  # the distances of the last query, (n_traj × width,)
+        self._states = np.zeros((0, 5))  # (n_traj × width, 5)
         self._value = np.zeros(0)
-        # the distances scattered into one row per trajectory (padded with inf), so one
-        # argmin finds every trajectory's nearest point
-        self._by_traj = np.zeros((0, 0))
-        self._scatter = np.zeros(0, dtype=np.intp)
+        self._width = 0
+        self._lens = np.zeros(0, dtype=np.intp)  # rows of each active trajectory
+        self.local_dist = np.zeros(0)  # see local
+        self._max_lo = np.zeros(0, dtype=np.intp)  # last window start of each trajectory
+        self._window = np.zeros(0, dtype=np.intp)  # flat offsets of a window at lo = 0
+        self._window_points = 0
 
     def add(self, traj: StoredTrajectory) -> None:
         """SS^{r+1} = SS^r ∪ closed-loop trajectory r; keep the latest and the fastest."""
@@ -89,16 +97,19 @@ class SafeSet:
             chosen.append(batch)
         self._active = [self._label(t, pad, soc_ref, alpha_hat, dt) for t in chosen[:n_traj]]
         lens = np.array([a.states.shape[0] for a in self._active], dtype=np.intp)
-        self._starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.intp)
+        width = self._width = int(lens.max())
+        rows = len(lens) * width
+        self._states = np.zeros((rows, 5))
+        self._value = np.zeros(rows)
+        self._nn_t = np.full((4, rows), _PAD)
+        for j, a in enumerate(self._active):
+            at = slice(j * width, j * width + a.states.shape[0])
+            self._states[at], self._value[at] = a.states, a.value
+            self._nn_t[:, at] = a.states[:, :4].T
+        self._sq = np.empty_like(self._nn_t)
+        self._dist = np.empty(rows)
         self._lens = lens
-        self._states = np.vstack([a.states for a in self._active])
-        self._nn = np.ascontiguousarray(self._states[:, :4])
-        self._value = np.concatenate([a.value for a in self._active])
-        width = int(lens.max())
-        self._by_traj = np.full((len(lens), width), np.inf)
-        self._scatter = np.concatenate(
-            [j * width + np.arange(n, dtype=np.intp) for j, n in enumerate(lens)]
-        )
+        self._window_points = 0
 
     @staticmethod
     def _label(t: StoredTrajectory, pad: int, soc_ref: float, alpha: float, dt: float) -> _Active:
@@ -122,14 +133,27 @@ class SafeSet:
         """K = n_traj × points nearest consecutive points around the query (the terminal state
         predicted at the previous step): for each trajectory the nearest point, one before it
         and points-2 after it. Returns (S (K, 5), V (K,), lo (n_traj,)): column c of S is
-        point lo[j] + c mod points of trajectory j = c // points (see :meth:`column`)."""
-        d = ((self._nn - query[:4]) ** 2 * weights).sum(axis=1)
-        self._by_traj.flat[self._scatter] = d
+        point lo[j] + c mod points of trajectory j = c // points (see :meth:`column`).
+        ``local_dist`` keeps the K points' weighted distances to the query."""
+        sq, d = self._sq, self._dist
+        np.subtract(self._nn_t, query[:4, None], out=sq)
+        np.multiply(sq, sq, out=sq)
+        np.multiply(sq, weights[:, None], out=sq)
+        # summed in the order of a row sum over (z, y, θ, v): the same bits as before
+        np.add(sq[0], sq[1], out=d)
+        np.add(d, sq[2], out=d)
+        np.add(d, sq[3], out=d)
+        if points != self._window_points:
+            n_traj, self._window_points = len(self._lens), points
+            self._max_lo = self._lens - points
+            starts = np.repeat(np.arange(n_traj) * self._width, points)
+            self._window = starts + np.tile(np.arange(points), n_traj)
         # argmin takes the first of equal distances, as a per-trajectory argmin did
-        nearest = self._by_traj.argmin(axis=1)
-        lo = np.minimum(np.maximum(nearest - 1, 0), self._lens - points)
-        rows = ((self._starts + lo)[:, None] + np.arange(points)).ravel()
-        return self._states[rows], self._value[rows], lo
+        nearest = d.reshape(-1, self._width).argmin(axis=1)
+        lo = np.minimum(np.maximum(nearest - 1, 0), self._max_lo)
+        rows = self._window + np.repeat(lo, points)
+        self.local_dist = d.take(rows)
+        return self._states.take(rows, axis=0), self._value.take(rows), lo
 
     @staticmethod
     def column(lo: np.ndarray, c: int, points: int) -> tuple[int, int]:

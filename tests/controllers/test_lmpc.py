@@ -111,3 +111,13 @@ def test_a_failed_hot_start_is_solved_again_cold() -> None:
     assert np.all(np.isfinite(w)) and x.shape == (fresh.n + 1, 5)
     # the plan it returns is a real one: it turns towards the node and speeds up
     assert x[-1, 3] > 1.0 and abs(x[-1, 2]) < abs(x[0, 2])
+
+
+def test_fill_params_writes_what_params_builds() -> None:
+    """The control step's in-place parameter vector is eq. (lmpc)'s p, element for element."""
+    lm = LMPC()
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        x0, ss, val = rng.normal(size=5), rng.normal(size=(lm.k, 5)), rng.random(lm.k)
+        want = LMPC.params(x0, 0.31, ss, val, 42.0)
+        assert np.array_equal(lm.fill_params(x0, 0.31, ss, val, 42.0), want)

@@ -36,3 +36,5 @@ def test_local_selection_equals_the_per_trajectory_reference() -> None:
         got, ref = ss.local(q, 4, weights), _local_reference(ss, q, 4, weights)
         assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
         assert [SafeSet.column(got[2], c, 4) for c in range(got[0].shape[0])] == ref[2]
+        want = ((ref[0][:, :4] - q[:4]) ** 2 * weights).sum(axis=1)
+        assert np.array_equal(ss.local_dist, want)  # the same bits as a row sum
