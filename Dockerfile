@@ -24,6 +24,12 @@ COPY planners ./planners
 COPY controllers ./controllers
 COPY migrations ./migrations
 RUN pip install --no-deps . && rm -rf build *.egg-info
+# The router's label loops compiled into the image (planners/native.py); the compiler is only
+# needed for this layer, the library is found again by its key at run time
+ENV HIERCTL_CACHE_DIR=/opt/hierctl/cache
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && cd / && python -c "import planners.routing as r; assert str(r._ops.__file__).endswith('.so')" \
+    && apt-get purge -y --auto-remove gcc libc6-dev && rm -rf /var/lib/apt/lists/*
 
 RUN useradd --create-home --uid 10001 hierctl && mkdir /data && chown hierctl:hierctl /data
 USER hierctl

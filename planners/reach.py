@@ -24,8 +24,9 @@ import heapq
 
 import numpy as np
 
+from planners.labels import EPS
 from planners.problem import NodeKind, ProblemData
-from planners.routing import EPS, _shortest, route_group
+from planners.routing import _shortest, route_group
 
 # A heap entry of the walk search: (lower bound of the walk's time, tie, t, E, h, node,
 # phase, parent entry)

@@ -49,11 +49,11 @@ Without a budget, or within it, the search and its route are unchanged.
 
 from __future__ import annotations
 
+import gc
 import itertools
 import threading
 import time
 import weakref
-from collections import deque
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -62,9 +62,12 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
+from planners import native
+from planners.labels import EPS, Label
 from planners.problem import NodeKind, ProblemData
 
-EPS = 1e-9
+# the label loops, compiled where a build can be had (planners/native.py)
+_ops = native.load("planners.labels")
 
 
 @dataclass(frozen=True)
@@ -199,10 +202,6 @@ def distribute_charge(
     return tuple(out)
 
 
-# [t, E, h, node, parent label or None, alive, t + f(E), t + E/r] (see _Served)
-Label = list[Any]
-
-
 @dataclass(eq=False)
 class _Served:
     """The labels of one served set S after its moves to chargers, in visiting order
@@ -255,6 +254,33 @@ def _lattice(problem: ProblemData, start: tuple[int, float, float]) -> _Lattice:
         return sets
 
 
+_GC_LOCK = threading.Lock()
+_GC_HELD = [0, False]  # searches running, whether the collector was on before the first
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off while any search runs (threads included).
+
+    A search allocates ~10^5 labels (lists) and keeps the lattice's labels alive; each pass
+    of the collector's young generation, every ~700 allocations, also walks the older ones,
+    which took ~40 % of the searches over DM1's calls (bench/profile_routing.py). Labels
+    form no reference cycles (a label points only at its parent), so reference counting
+    frees them all the same; the collector is back on when the last search ends."""
+    with _GC_LOCK:
+        if _GC_HELD[0] == 0:
+            _GC_HELD[1] = gc.isenabled()
+            gc.disable()
+        _GC_HELD[0] += 1
+    try:
+        yield
+    finally:
+        with _GC_LOCK:
+            _GC_HELD[0] -= 1
+            if _GC_HELD[0] == 0 and _GC_HELD[1]:
+                gc.enable()
+
+
 def route_group(
     problem: ProblemData,
     customers: Sequence[int],
@@ -268,6 +294,18 @@ def route_group(
     If no route at all gets back to the depot feasibly (e.g. a vehicle re-planned with
     too little charge), returns the direct way home with ``feasible=False``.
     """
+    with _collector_paused():
+        return _search(problem, customers, start_node, start_soc, start_time, charge_policy)
+
+
+def _search(
+    problem: ProblemData,
+    customers: Sequence[int],
+    start_node: int | None,
+    start_soc: float | None,
+    start_time: float,
+    charge_policy: Literal["lazy", "eager"],
+) -> Route:
     g = _graph(problem)
     tw, ew = g.time, g.energy
     time_to, energy_to = g.time_to, g.energy_to
@@ -305,59 +343,9 @@ def route_group(
     }
     home_t, home_e = time_to[depot], energy_to[depot]  # 0 from the depot (diagonal)
 
-    # f(E) = max(0, E − B0)/r is written out inline below: it runs ~10^5 times per group.
     def served(labels: list[Label], key: tuple[int, ...]) -> _Served:
-        home, home_time = [], []
-        for lab in labels:
-            t, e, h, v, _, _, _, _ = lab
-            he = home_e[v]
-            if he <= h + EPS:
-                x = e + he
-                cost = t + home_t[v] + ((x - b0) * inv_r if x > b0 else 0.0)
-                if cost <= avail:
-                    home.append(lab)
-                    home_time.append(cost)
+        home, home_time = _ops.homes(labels, home_t, home_e, b0, inv_r, avail)
         return _Served(labels, key, home, home_time)
-
-    def fill(src: _Served, w: int) -> tuple[int, list[Label]]:
-        """Bucket (S + w, w): the labels of ``src`` (served set S) moved on to customer w,
-        inserted in order; and the index of the label that gave its first (-1: empty)."""
-        lr, lt, le = lbr[w] - EPS, lbt[w], lbe[w]
-        tcol, ecol = time_to[w], energy_to[w]
-        bucket: list[Label] = []
-        first = -1
-        for k, lab in enumerate(src.labels):
-            t, e, h, v, _, _, _, _ = lab
-            de = ecol[v]
-            h2 = h - de
-            if h2 < lr:
-                continue
-            t2, e2 = t + tcol[v], e + de
-            x = e2 + le
-            if t2 + lt + ((x - b0) * inv_r if x > b0 else 0.0) > avail:
-                continue
-            ft = t2 + ((e2 - b0) * inv_r if e2 > b0 else 0.0)
-            te = t2 + e2 * inv_r
-            if first < 0:
-                first = k
-                bucket.append([t2, e2, h2, w, lab, True, ft, te])
-                continue
-            # Dominance both ways in one pass over the bucket.
-            dead = False
-            for o in bucket:
-                if o[2] >= h2 and ((o[6] <= ft) if o[1] <= e2 else (o[7] <= te)):
-                    if dead:  # a dominator after a victim (floats are not transitive): undo
-                        for q in bucket:
-                            q[5] = True
-                    break
-                if h2 >= o[2] and ((ft <= o[6]) if e2 <= o[1] else (te <= o[7])):
-                    o[5] = False
-                    dead = True
-            else:
-                if dead:
-                    bucket[:] = [o for o in bucket if o[5]]
-                bucket.append([t2, e2, h2, w, lab, True, ft, te])
-        return first, bucket
 
     def build(mask: int, layer: set[int], of: _Lattice | None = None) -> _Served | None:
         """Served set ``mask`` from its predecessors (the sets one customer smaller, all
@@ -368,7 +356,10 @@ def route_group(
             if mask & b and (mask ^ b) in layer:
                 # a set in ``layer`` was reached, so it is not None
                 src = cast(_Served, (of or {}).get(mask ^ b) or sets[mask ^ b])
-                first, bucket = fill(src, w)
+                first, bucket = _ops.extend(
+                    src.labels, w, lbr[w] - EPS, lbt[w], lbe[w], time_to[w], energy_to[w],
+                    b0, inv_r, avail,
+                )  # fmt: skip
                 if bucket:
                     srcs.append((src.key, first, rank[w], w, bucket))
         if not srcs:
@@ -378,7 +369,7 @@ def route_group(
         srcs.sort(key=lambda x: x[0])
         key = (*srcs[0][0], srcs[0][1], srcs[0][2])
         buckets = {w: bucket for _, _, _, w, bucket in srcs}
-        _close(buckets, to_ch, b0, inv_r, avail, full)
+        _ops.close(buckets, to_ch, b0, inv_r, avail, full)
         return served([lab for labs in buckets.values() for lab in labs], key)
 
     # Layer by layer in |S|: each set's labels are taken from the lattice or built.
@@ -388,7 +379,7 @@ def route_group(
         if 0 not in sets:
             f0 = -b0 * inv_r if b0 < 0.0 else 0.0  # f(0)
             buckets = {s: [[0.0, 0.0, h0, s, None, True, f0, 0.0]]}
-            _close(buckets, to_ch, b0, inv_r, avail, full)
+            _ops.close(buckets, to_ch, b0, inv_r, avail, full)
             sets[0] = served([lab for labs in buckets.values() for lab in labs], ())
         layers.append([0])
     work = 0
@@ -473,50 +464,3 @@ def route_group(
     travel = sum(problem.time[a, b] for a, b in itertools.pairwise(path))
     done = tuple(v for v in path if problem.kinds[v] is NodeKind.CUSTOMER and v != s)
     return Route(tuple(path), charge, done, float(travel + sum(charge)), True, work, not cut)
-
-
-def _close(
-    buckets: dict[int, list[Label]],
-    to_ch: dict[int, tuple[tuple[int, float, float, float, float], ...]],
-    b0: float,
-    inv_r: float,
-    avail: float,
-    full: float,
-) -> None:
-    """Close one served set's ``buckets`` under moves to chargers (they do not change the
-    served set): label by label in FIFO order, skipping labels dominated meanwhile.
-    Charger labels all have h = full, so dominance there leaves h out."""
-    queue = deque(itertools.chain.from_iterable(buckets.values()))
-    while queue:
-        lab = queue.popleft()
-        if not lab[5]:
-            continue
-        t, e, h = lab[0], lab[1], lab[2]
-        for c, dt, de, lt, le in to_ch[lab[3]]:
-            if de > h + EPS:
-                continue
-            t2, e2 = t + dt, e + de
-            x = e2 + le
-            if t2 + lt + ((x - b0) * inv_r if x > b0 else 0.0) > avail:
-                continue
-            ft = t2 + ((e2 - b0) * inv_r if e2 > b0 else 0.0)
-            te = t2 + e2 * inv_r
-            bucket = buckets.get(c)
-            if bucket is None:
-                bucket = buckets[c] = []
-            dead = False
-            for o in bucket:
-                if (o[6] <= ft) if o[1] <= e2 else (o[7] <= te):
-                    if dead:  # see fill
-                        for q in bucket:
-                            q[5] = True
-                    break
-                if (ft <= o[6]) if e2 <= o[1] else (te <= o[7]):
-                    o[5] = False
-                    dead = True
-            else:
-                if dead:
-                    bucket[:] = [o for o in bucket if o[5]]
-                new = [t2, e2, full, c, lab, True, ft, te]
-                bucket.append(new)
-                queue.append(new)

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+import sys
 
 from sim.engine import run
 from sim.presets import preset
@@ -30,3 +33,20 @@ def result_digest(result: dict) -> str:
 def test_the_small_preset_reproduces_its_reference_result() -> None:
     cfg = preset("small").with_overrides(days=2)
     assert result_digest(to_dict(run(cfg))) == GOLDEN
+
+
+def test_the_interpreted_router_reproduces_it_too() -> None:
+    """A compiled and an interpreted run (planners/native.py): the same reference result.
+    The interpreted run is a process of its own, since the choice is made at import."""
+    code = (
+        "from sim.engine import run; from sim.presets import preset; "
+        "from sim.results import to_dict; from tests.sim.test_golden import result_digest; "
+        "import planners.routing as r, planners.labels as pl; assert r._ops is pl; "
+        "print(result_digest(to_dict(run(preset('small').with_overrides(days=2)))))"
+    )
+    env = {**os.environ, "HIERCTL_COMPILED": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == GOLDEN
