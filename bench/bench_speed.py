@@ -3,18 +3,25 @@
 Run: .venv/bin/python -m bench.bench_speed [DAYS] [ROUNDS]   (writes section `speed` of
 docs/benchmarks.md)
 
-Runs the `paper` preset (P_E 0.95) with the default Level 0 (batch OCP on IPOPT) and with the
-batch OCP on fatrop, alternately in one process, ROUNDS times each; prints and records the CPU
-time of each run (robust to other jobs on a shared machine), the ratio, and the split of the
-time between the solvers (IPOPT or fatrop inside the batch solve, qpOASES + the linearisation
-inside the LMPC's buffer call, measured around those calls) and the Python around them. The
-two runs' results are compared: served customers per day, failures, executed times, visit SOCs.
+Runs the `paper` preset (P_E 0.95) in three configurations, alternately in one process, ROUNDS
+times each: the default (batch OCP on IPOPT, the router's label loops compiled), the same with
+the label loops interpreted (planners/native.py's reference path), and the batch OCP on
+fatrop. Prints and records the CPU time of each run (robust to other jobs on a shared
+machine), the ratios, and the split of the time between the solvers (IPOPT or fatrop inside
+the batch solve, qpOASES + the linearisation inside the LMPC's buffer call, measured around
+those calls), Level 1 and the Python around them. The runs' results are compared with the
+default's: served customers per day, failures, executed times, visit SOCs. Also the first
+use's compile time of the label loops (into an empty cache, in a process of its own) and
+where the cache lives.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -22,14 +29,22 @@ from contextlib import contextmanager
 
 import numpy as np
 
+import planners.routing as routing
 from bench._report import machine_line, write_section
 from controllers.batch import BatchOCP
 from controllers.lmpc import LMPC
+from planners import native
 from sim.engine import run
 from sim.presets import preset
 from sim.results import RunResult
 
 TARGET_S = 12.0
+# name: (batch solver, router's label loops compiled)
+CONFIGS = {
+    "default": ("ipopt", True),
+    "label loops interpreted": ("ipopt", False),
+    "batch on fatrop": ("fatrop", True),
+}
 
 
 @contextmanager
@@ -67,17 +82,39 @@ def timed_calls(spent: dict[str, float]) -> Iterator[None]:
         BatchOCP._solver, LMPC._rti_iteration = orig_solver, orig_rti  # type: ignore[method-assign]
 
 
-def one_run(days: int, batch_solver: str) -> tuple[float, dict[str, float], RunResult]:
+def one_run(
+    days: int, batch_solver: str, compiled: bool
+) -> tuple[float, dict[str, float], RunResult]:
     cfg = preset("paper").with_overrides(days=days)
     cfg = cfg.model_copy(
         update={"level0": cfg.level0.model_copy(update={"batch_solver": batch_solver})}
     )
     spent: dict[str, float] = defaultdict(float)
-    with timed_calls(spent):
-        cpu0 = time.process_time()
-        res = run(cfg)
-        cpu = time.process_time() - cpu0
+    saved = routing._ops
+    if not compiled:
+        routing._ops = importlib.import_module("planners.labels")
+    try:
+        with timed_calls(spent):
+            cpu0 = time.process_time()
+            res = run(cfg)
+            cpu = time.process_time() - cpu0
+    finally:
+        routing._ops = saved
     return cpu, dict(spent), res
+
+
+def first_use() -> tuple[float, float]:
+    """Wall seconds of a process that imports the router into an empty cache (it compiles
+    the label loops) and of one that finds them there."""
+    code = "import planners.routing as r, sys; sys.exit(not r._ops.__file__.endswith('.so'))"
+    times = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "HIERCTL_CACHE_DIR": cache}
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
+            times.append(time.perf_counter() - t0)
+    return times[0], times[1]
 
 
 def compare(a: RunResult, b: RunResult) -> dict[str, object]:
@@ -109,20 +146,23 @@ def compare(a: RunResult, b: RunResult) -> dict[str, object]:
 
 def main(days: int = 20, rounds: int = 1) -> None:
     load = os.getloadavg()[0]
-    runs: dict[str, list[tuple[float, dict[str, float], RunResult]]] = {"ipopt": [], "fatrop": []}
+    print(f"label loops: {routing._ops.__file__}", flush=True)
+    runs: dict[str, list[tuple[float, dict[str, float], RunResult]]] = {k: [] for k in CONFIGS}
     for _ in range(rounds):
-        for solver in ("ipopt", "fatrop"):
-            cpu, spent, res = one_run(days, solver)
-            runs[solver].append((cpu, spent, res))
-            print(f"batch on {solver}: CPU {cpu:.1f} s, wall {res.timing.wall_s:.1f} s", flush=True)
+        for name, (solver, compiled) in CONFIGS.items():
+            cpu, spent, res = one_run(days, solver, compiled)
+            runs[name].append((cpu, spent, res))
+            print(f"{name}: CPU {cpu:.1f} s, wall {res.timing.wall_s:.1f} s", flush=True)
+    compile_s, cached_s = first_use()
     best = {k: min(v, key=lambda r: r[0]) for k, v in runs.items()}
     lines = [
         "## Speed: where a paper run's time goes (bench/bench_speed.py)",
         "",
         machine_line(),
         "",
-        f"The `paper` preset, {days} days, P_E 0.95, traces recorded; the default Level 0 "
-        "(batch OCP on IPOPT) and the batch OCP on fatrop, alternately in one process, "
+        f"The `paper` preset, {days} days, P_E 0.95, traces recorded; the default (batch OCP "
+        "on IPOPT, the router's label loops compiled), the same with the label loops "
+        "interpreted, and the batch OCP on fatrop, alternately in one process, "
         f"{rounds} round(s) each; the table shows each one's lowest CPU time. *Batch NLP "
         "solver* = CPU inside the IPOPT or fatrop call; *LMPC QP* = CPU inside the LMPC's "
         "fused linearisation + qpOASES call; Level 1 = SA1/DM1 (mostly the exact router); "
@@ -131,7 +171,7 @@ def main(days: int = 20, rounds: int = 1) -> None:
         f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} "
         "cores.",
         "",
-        "| batch solver | CPU [s] | wall [s] | target | batch NLP solver | LMPC QP | Level 1 "
+        "| configuration | CPU [s] | wall [s] | target | batch NLP solver | LMPC QP | Level 1 "
         "| rest |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -145,13 +185,19 @@ def main(days: int = 20, rounds: int = 1) -> None:
             f"{qp:.1f} s ({100 * qp / cpu:.0f} %) | {l1:.1f} s ({100 * l1 / cpu:.0f} %) | "
             f"{rest:.1f} s ({100 * rest / cpu:.0f} %) |"
         )
-    ratio = best["ipopt"][0] / best["fatrop"][0]
-    same = compare(best["ipopt"][2], best["fatrop"][2])
+    base = best["default"]
+    lines.append("")
+    for name in list(CONFIGS)[1:]:
+        other = best[name]
+        lines.append(
+            f"- CPU ratio {name} / default: {other[0] / base[0]:.2f}; its results against the "
+            "default's: " + "; ".join(f"{k}: {v}" for k, v in compare(base[2], other[2]).items())
+        )
     lines += [
-        "",
-        f"CPU ratio IPOPT / fatrop: {ratio:.2f}. Results of the two runs: "
-        + "; ".join(f"{k}: {v}" for k, v in same.items())
-        + ".",
+        f"- Label loops' first use (planners/native.py): a process importing the router into "
+        f"an empty cache took {compile_s:.1f} s (Cython and the C compiler), the next one "
+        f"{cached_s:.1f} s; the cache is `{native.cache_dir()}` here "
+        "(`HIERCTL_CACHE_DIR`, else `$XDG_CACHE_HOME/hierctl`, else `~/.cache/hierctl`).",
         "",
         f"Reproduce: `.venv/bin/python -m bench.bench_speed {days} {rounds}`.",
     ]
