@@ -225,19 +225,21 @@ def test_eight_runs_on_two_workers_with_twenty_readers(cluster) -> None:
 
 @pytest.mark.parametrize("cluster", ["sqlite"], indirect=True)
 def test_a_day_past_the_timeout_fails_the_run_and_restarts_its_worker(cluster) -> None:
-    """HIERCTL_DAY_TIMEOUT_S shorter than a paper day (~2 s): the supervisor fails the run
-    (resumable) and restarts the worker through its nanny; the cluster then runs the next."""
+    """A day held past HIERCTL_DAY_TIMEOUT_S (by the test's pause after day 1, which counts
+    to day 2): the supervisor fails the run (resumable) and restarts the worker through its
+    nanny; the cluster then runs the next. (A paper day's own length, ~1 s now, is no sure
+    overrun of 0.5 s: the supervisor looks every 2 s, and it saw none of them in a CI run.)"""
     dask, srv = cluster
     srv.stop()
     srv.extra_env["HIERCTL_DAY_TIMEOUT_S"] = "0.5"
     srv.start()
     with srv.client() as c:
-        run_id = c.post("/runs", json={"preset": "paper", "days": 3}).json()["id"]
+        run_id = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running", timeout=60)
         ((pid,),) = srv.query("SELECT worker_pid FROM runs WHERE id = :i", i=run_id)
         run = wait_for(c, run_id, finished, timeout=60)
     assert run["status"] == "failed", run
-    assert "did not finish within 0.5 s" in run["error"] and "resume" in run["error"]
+    assert "day 2 did not finish within 0.5 s" in run["error"] and "resume" in run["error"]
     t0 = time.monotonic()
     while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
         assert time.monotonic() - t0 < 60, "the worker was not restarted"
