@@ -262,10 +262,12 @@ _GC_HELD = [0, False]  # searches running, whether the collector was on before t
 def _collector_paused() -> Iterator[None]:
     """Python's cyclic garbage collector off while any search runs (threads included).
 
-    A search allocates ~10^5 labels (lists) and keeps the lattice's labels alive; each pass
-    of the collector's young generation, every ~700 allocations, also walks the older ones,
-    which took ~40 % of the searches over DM1's calls (bench/profile_routing.py). Labels
-    form no reference cycles (a label points only at its parent), so reference counting
+    A search allocates ~10^5 labels (lists) and keeps the lattice's labels alive, and the
+    collector's passes walk them: over DM1's replayed calls (bench/profile_routing.py) the
+    router with the pause was 1.59× the one before it and 1.39× the same loops interpreted
+    with the pause, so ~1.14× is the pause's (one replay with the collector off throughout
+    gave more, a later one less: the machine's noise is of that size). Labels form no
+    reference cycles (a label points only at its parent), so reference counting
     frees them all the same; the collector is back on when the last search ends."""
     with _GC_LOCK:
         if _GC_HELD[0] == 0:
