@@ -114,8 +114,8 @@ class LMPC:
             hess = 2.0 * jr.T @ jr + s.hessian_regularisation * ca.SX.eye(self.nw)
             jac = ca.jacobian(g, w)
             lin = ca.Function("lin", [w, p], [g, jac, ca.gradient(f, w), hess])
-            self._lin = lin
             self._jac_sparsity = jac.sparsity()
+            self._graph = self._qp_data(lin)
             # inputs (w, p, lbg, ubg, lbw, ubw) and outputs (w⁺, predicted states, column-major)
             sizes = (self.nw, self.np, self.ng, self.ng, self.nw, self.nw)
             self._args = tuple(np.zeros(m) for m in sizes)
@@ -129,11 +129,28 @@ class LMPC:
             self._p = np.zeros(self.np)
             self._nlp = ca.nlpsol("lmpc_nlp", "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
 
+    def _qp_data(self, lin: ca.Function) -> tuple[list[ca.MX], dict[str, ca.MX]]:
+        """The fused Function's inputs (w, p, lbg, ubg, lbw, ubw) and the QP's data at w as
+        MX expressions of them: the part of the graph that does not depend on the QP solver's
+        instance, built once (building it took ~0.6 of the ~0.7 ms of a rebuild, measured)."""
+        wm, pm = ca.MX.sym("w", self.nw), ca.MX.sym("p", self.np)
+        lbg, ubg = ca.MX.sym("lbg", self.ng), ca.MX.sym("ubg", self.ng)
+        lbw, ubw = ca.MX.sym("lbw", self.nw), ca.MX.sym("ubw", self.nw)
+        gg, jj, gr, hh = lin(wm, pm)
+        data = {
+            "h": hh, "g": gr, "a": jj,
+            "lba": lbg - gg, "uba": ubg - gg, "lbx": lbw - wm, "ubx": ubw - wm,
+        }  # fmt: skip
+        return [wm, pm, lbg, ubg, lbw, ubw], data
+
     def _build_step(self) -> None:
         """Fuse linearisation and QP into one Function (one Python→C++ call per iteration).
 
-        Called once in ``__init__``; called again only after a failed QP, because qpOASES keeps
-        a homotopy state across calls that a failed QP poisons for every later call."""
+        Called in ``__init__`` and at every departure (:meth:`reset`), and after a failed QP,
+        because qpOASES keeps a homotopy state across calls that a failed QP poisons for
+        every later call. Only the QP solver and the Function around it are new each time:
+        the QP's data come from the graph built once (:meth:`_qp_data`), so the Function is
+        the same computation."""
         with _quiet():
             qp = ca.conic(
                 "lmpc_qp",
@@ -141,17 +158,11 @@ class LMPC:
                 {"h": ca.Sparsity.dense(self.nw, self.nw), "a": self._jac_sparsity},
                 self._qp_options(),
             )
-        wm, pm = ca.MX.sym("w", self.nw), ca.MX.sym("p", self.np)
-        lbg, ubg = ca.MX.sym("lbg", self.ng), ca.MX.sym("ubg", self.ng)
-        lbw, ubw = ca.MX.sym("lbw", self.nw), ca.MX.sym("ubw", self.nw)
-        gg, jj, gr, hh = self._lin(wm, pm)
-        sol = qp(h=hh, g=gr, a=jj, lba=lbg - gg, uba=ubg - gg, lbx=lbw - wm, ubx=ubw - wm)
-        w_new = wm + sol["x"]
+        inputs, data = self._graph
+        wm, pm = inputs[0], inputs[1]
+        w_new = wm + qp.call(data)["x"]
         self._step = ca.Function(
-            "lmpc_rti",
-            [wm, pm, lbg, ubg, lbw, ubw],
-            [w_new, self.predict(w_new, pm)],
-            {"error_on_fail": False},
+            "lmpc_rti", inputs, [w_new, self.predict(w_new, pm)], {"error_on_fail": False}
         )
         # qpOASES: evaluate through a buffer bound to preallocated arrays. A plain call converts
         # six numpy inputs and two outputs (~0.1 ms per step, as much as the QP itself), and
