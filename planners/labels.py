@@ -27,6 +27,11 @@ EPS = 1e-9
 
 Label = list[Any]
 
+if not cython.compiled:
+
+    def PyObject_GC_UnTrack(op: object) -> None:  # CPython's name (labels.pxd)
+        """Interpreted: a no-op; the search pauses the collector instead (routing.py)."""
+
 
 def extend(
     labels: list[Label],
@@ -80,7 +85,9 @@ def extend(
         te = t2 + e2 * inv_r
         if first < 0:
             first = k
-            bucket.append([t2, e2, h2, w, lab, True, ft, te])
+            new = [t2, e2, h2, w, lab, True, ft, te]
+            PyObject_GC_UnTrack(new)
+            bucket.append(new)
             continue
         # Dominance both ways in one pass over the bucket.
         dead = False
@@ -97,7 +104,9 @@ def extend(
         else:
             if dead:
                 bucket[:] = [o for o in bucket if o[5]]
-            bucket.append([t2, e2, h2, w, lab, True, ft, te])
+            new = [t2, e2, h2, w, lab, True, ft, te]
+            PyObject_GC_UnTrack(new)
+            bucket.append(new)
     return first, bucket
 
 
@@ -164,6 +173,7 @@ def close(
                 if dead:
                     bucket[:] = [o for o in bucket if o[5]]
                 new = [t2, e2, full, c, lab, True, ft, te]
+                PyObject_GC_UnTrack(new)
                 bucket.append(new)
                 queue.append(new)
 

@@ -65,6 +65,13 @@ def _compiler() -> list[str]:
     return cc.split()
 
 
+def sources(source_path: Path) -> bytes:
+    """What a build compiles: the module's source, then its ``.pxd`` (Cython's augmenting
+    declarations), if it has one."""
+    pxd = source_path.with_suffix(".pxd")
+    return source_path.read_bytes() + (b"\0" + pxd.read_bytes() if pxd.exists() else b"")
+
+
 def build_key(source: bytes, cc: str) -> str:
     """Hash of what a build depends on: the source, Cython's and Python's versions, the
     compiler's name and the flags (not the compiler's version: asking it costs a process
@@ -86,6 +93,8 @@ def _build(name: str, source_path: Path, target: Path, cc: list[str]) -> None:
         # named like the module, so Cython names the module's init function after it
         src = Path(tmp) / f"{name.rpartition('.')[2]}.py"
         shutil.copyfile(source_path, src)
+        if source_path.with_suffix(".pxd").exists():  # its C-level declarations, if any
+            shutil.copyfile(source_path.with_suffix(".pxd"), src.with_suffix(".pxd"))
         c_file = src.with_suffix(".c")
         options = CompilationOptions(
             default_options, output_file=str(c_file), language_level=3, quiet=True
@@ -125,7 +134,7 @@ def _load(name: str) -> ModuleType:
         cc = _compiler()
         short = name.rpartition(".")[2]
         suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-        key = build_key(source_path.read_bytes(), cc[0])
+        key = build_key(sources(source_path), cc[0])
         target = cache_dir() / f"{short}-{key}{suffix}"
         if not target.exists():
             if shutil.which(cc[0]) is None:

@@ -60,6 +60,43 @@ def test_compiled_labels_route_as_the_interpreted_ones_bit_for_bit(
     assert got["compiled"] == got["interpreted"]
 
 
+def _made_labels(ops: object, problem: object) -> list[list[object]]:
+    """The labels of one search's lattice that the label loops made (all but the root)."""
+    routing._LATTICES.clear()
+    saved = routing._ops
+    routing._ops = ops
+    try:
+        route_group(problem, problem.customers)  # type: ignore[arg-type, attr-defined]
+    finally:
+        routing._ops = saved
+    lattice = routing._LATTICES[0][2]
+    labels = [lab for x in lattice.values() if x is not None for lab in x.labels]
+    return [lab for lab in labels if lab[4] is not None]
+
+
+def test_compiled_labels_are_out_of_the_collector_and_freed_all_the_same() -> None:
+    """labels.pxd: the compiled loops untrack each label they make (labels form no cycles);
+    reference counting still frees them once the lattice drops them."""
+    import weakref
+
+    compiled = _compiled()
+    problem, _ = random_instance(1, n_customers=6, n_chargers=2, fleet_size=1, reserve_soc=30.0)
+    assert all(gc.is_tracked(lab) for lab in _made_labels(INTERPRETED, problem))
+    made = _made_labels(compiled, problem)
+    assert len(made) > 50
+    assert not any(gc.is_tracked(lab) for lab in made)
+    probe = type("Probe", (), {})()  # held by one label only, in its parent's slot
+    ref = weakref.ref(probe)
+    made[-1][4] = probe
+    del made, probe
+    gc.disable()  # no collector pass: only reference counts can free the label
+    try:
+        routing._LATTICES.clear()
+        assert ref() is None
+    finally:
+        gc.enable()
+
+
 def test_the_search_pauses_the_collector_and_restores_it() -> None:
     problem, _ = random_instance(0, n_customers=5, n_chargers=1, fleet_size=1)
     seen = []
@@ -110,7 +147,9 @@ def test_compiled_off_gives_the_interpreted_module(monkeypatch: pytest.MonkeyPat
 
 def test_a_build_is_found_by_the_hash_of_its_source(monkeypatch: pytest.MonkeyPatch) -> None:
     compiled = _compiled()
-    source = Path(INTERPRETED.__file__).read_bytes()
+    source = native.sources(Path(INTERPRETED.__file__))
+    assert Path(INTERPRETED.__file__).read_bytes() in source  # the source and its .pxd
+    assert Path(INTERPRETED.__file__).with_suffix(".pxd").read_bytes() in source
     cc = native._compiler()[0]
     key = native.build_key(source, cc)
     assert Path(str(compiled.__file__)).parent == native.cache_dir()
