@@ -75,6 +75,13 @@ class SituationalAwareness1:
                 raise ValueError(f"{name}_prior: need 0 ≤ a_min ≤ b_max on every edge")
             self._prior[name] = (lo_a, hi_a)
         self._samples: dict[tuple[int, int], list[tuple[float, float]]] = {}
+        # What eq. (pe) reads of the samples, kept up to date sample by sample: per edge (both
+        # directions when undirected) the count and, for q = 0 (time), 1 (energy), the least
+        # and the largest sample. (Recomputed from the samples at every model, it was ~1.6 % of
+        # a paper run: a model follows every arrival.)
+        self._count = np.zeros(shape)
+        self._least = np.zeros((2, *shape))
+        self._most = np.zeros((2, *shape))
         self._model: EdgeBounds | None = None
         self._states: dict[int, list[VehicleState]] = {}
         self._plans: dict[int, VehiclePlan] = {}
@@ -92,7 +99,16 @@ class SituationalAwareness1:
             raise ValueError(f"edge ({i}, {j}): not an edge of {self.n} nodes")
         if not (np.isfinite(time) and np.isfinite(energy)) or time < 0 or energy < 0:
             raise ValueError(f"edge ({i}, {j}): sample (T={time}, E={energy}) must be finite, ≥ 0")
-        self._samples.setdefault(self.edge_key(i, j), []).append((float(time), float(energy)))
+        key = self.edge_key(i, j)
+        xs = self._samples.setdefault(key, [])
+        sample = (float(time), float(energy))
+        xs.append(sample)
+        for a, b in [key] if self.settings.directed else [key, key[::-1]]:
+            self._count[a, b] = len(xs)
+            for q in (0, 1):
+                first = len(xs) == 1
+                self._least[q, a, b] = sample[q] if first else min(self._least[q, a, b], sample[q])
+                self._most[q, a, b] = sample[q] if first else max(self._most[q, a, b], sample[q])
         self._model = None
 
     def samples(self, i: int, j: int) -> list[tuple[float, float]]:
@@ -101,21 +117,11 @@ class SituationalAwareness1:
     def model(self) -> EdgeBounds:
         """m̂1: eq. (pe) bounds of T and E on every edge (priors where n < 2)."""
         if self._model is None:
-            shape = (self.n, self.n)
-            cnt = np.zeros(shape)
-            stats = {q: (np.zeros(shape), np.zeros(shape)) for q in (0, 1)}
-            for (i, j), xs in self._samples.items():
-                arr = np.asarray(xs)
-                idx = [(i, j)] if self.settings.directed else [(i, j), (j, i)]
-                for a, b in idx:
-                    cnt[a, b] = len(xs)
-                    for q in (0, 1):
-                        stats[q][0][a, b] = arr[:, q].min()
-                        stats[q][1][a, b] = arr[:, q].max()
+            cnt = self._count.copy()
             out = []
             for q, name in ((0, "time"), (1, "energy")):
                 lo, hi = pe_bounds_from_stats(
-                    cnt, stats[q][0], stats[q][1], self.settings.p_e, *self._prior[name]
+                    cnt, self._least[q], self._most[q], self.settings.p_e, *self._prior[name]
                 )
                 lo, hi = np.array(lo), np.array(hi)
                 np.fill_diagonal(lo, 0.0)

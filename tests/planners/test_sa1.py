@@ -42,6 +42,31 @@ def test_directed_option() -> None:
     assert m.time_hi[2, 1] == 50.0 and m.time_hi[1, 2] < 50.0
 
 
+@pytest.mark.parametrize("directed", [False, True])
+def test_the_running_statistics_give_eq_pe_of_every_edges_samples(directed: bool) -> None:
+    """The model keeps count, least and largest sample up to date at every sample: after
+    each one, every edge's bounds are eq. (pe) of all its samples so far, bit for bit."""
+    rng = np.random.default_rng(3)
+    sa = _sa1(n=5, p_e=0.9, directed=directed)
+    for _ in range(60):
+        i, j = rng.choice(5, size=2, replace=False)
+        sa.add_sample(int(i), int(j), float(rng.uniform(1, 40)), float(rng.uniform(1, 70)))
+        m = sa.model()
+        for a in range(5):
+            for b in range(5):
+                if a == b:
+                    continue
+                xs = sa.samples(a, b)
+                assert m.counts[a, b] == len(xs)
+                if not xs:
+                    assert (m.time_hi[a, b], m.energy_hi[a, b]) == (50.0, 80.0)
+                    continue
+                for q, lo, hi, prior in ((0, m.time_lo, m.time_hi, 50.0),
+                                         (1, m.energy_lo, m.energy_hi, 80.0)):  # fmt: skip
+                    want = pe_bounds([x[q] for x in xs], 0.9, 0.0, prior)
+                    assert (lo[a, b], hi[a, b]) == want
+
+
 def test_bad_samples_and_priors() -> None:
     sa = _sa1()
     with pytest.raises(ValueError, match=r"edge \(1, 1\)"):
