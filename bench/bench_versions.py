@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -63,6 +64,8 @@ def main() -> None:
                            capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
     this = f"{here}{' + uncommitted changes' if dirty else ''}"
     runs: dict[str, list[tuple[float, float, str]]] = {"old": [], "new": []}
+    # a SIGTERM unwinds like Ctrl-C, so the worktree and its folder are removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with tempfile.TemporaryDirectory(prefix="hierctl-rev-") as tmp:
         tree = Path(tmp) / rev
         subprocess.run([*git, "worktree", "add", "--detach", "-q", str(tree), rev], check=True)
