@@ -7,3 +7,8 @@
 # walked every label the lattice keeps (~10^5 a search).
 cdef extern from "Python.h":
     void PyObject_GC_UnTrack(object op)
+
+
+# labels.py's _label as a C function of the build (no Python call per label)
+cdef list _label(double t, double e, double h, Py_ssize_t node, list parent,
+                 double ft, double te)

@@ -33,6 +33,23 @@ if not cython.compiled:
         """Interpreted: a no-op; the search pauses the collector instead (routing.py)."""
 
 
+def _label(
+    t: cython.double,
+    e: cython.double,
+    h: cython.double,
+    node: cython.Py_ssize_t,
+    parent: Label,
+    ft: cython.double,
+    te: cython.double,
+) -> Label:
+    """A new label, alive, out of the cyclic collector's lists when compiled (labels.pxd, which
+    also makes this a C function of the build: a label's parent is older than it, so labels
+    form no cycles)."""
+    new = [t, e, h, node, parent, True, ft, te]
+    PyObject_GC_UnTrack(new)
+    return new
+
+
 def extend(
     labels: list[Label],
     w: cython.Py_ssize_t,
@@ -85,9 +102,7 @@ def extend(
         te = t2 + e2 * inv_r
         if first < 0:
             first = k
-            new = [t2, e2, h2, w, lab, True, ft, te]
-            PyObject_GC_UnTrack(new)
-            bucket.append(new)
+            bucket.append(_label(t2, e2, h2, w, lab, ft, te))
             continue
         # Dominance both ways in one pass over the bucket.
         dead = False
@@ -104,9 +119,7 @@ def extend(
         else:
             if dead:
                 bucket[:] = [o for o in bucket if o[5]]
-            new = [t2, e2, h2, w, lab, True, ft, te]
-            PyObject_GC_UnTrack(new)
-            bucket.append(new)
+            bucket.append(_label(t2, e2, h2, w, lab, ft, te))
     return first, bucket
 
 
@@ -172,8 +185,7 @@ def close(
             else:
                 if dead:
                     bucket[:] = [o for o in bucket if o[5]]
-                new = [t2, e2, full, c, lab, True, ft, te]
-                PyObject_GC_UnTrack(new)
+                new = _label(t2, e2, full, c, lab, ft, te)
                 bucket.append(new)
                 queue.append(new)
 

@@ -93,8 +93,9 @@ def _build(name: str, source_path: Path, target: Path, cc: list[str]) -> None:
         # named like the module, so Cython names the module's init function after it
         src = Path(tmp) / f"{name.rpartition('.')[2]}.py"
         shutil.copyfile(source_path, src)
-        if source_path.with_suffix(".pxd").exists():  # its C-level declarations, if any
-            shutil.copyfile(source_path.with_suffix(".pxd"), src.with_suffix(".pxd"))
+        pxd = source_path.with_suffix(".pxd")
+        if pxd.exists():  # its C-level declarations (see sources)
+            shutil.copyfile(pxd, src.with_suffix(".pxd"))
         c_file = src.with_suffix(".c")
         options = CompilationOptions(
             default_options, output_file=str(c_file), language_level=3, quiet=True

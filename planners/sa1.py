@@ -103,10 +103,10 @@ class SituationalAwareness1:
         xs = self._samples.setdefault(key, [])
         sample = (float(time), float(energy))
         xs.append(sample)
+        first = len(xs) == 1
         for a, b in [key] if self.settings.directed else [key, key[::-1]]:
             self._count[a, b] = len(xs)
             for q in (0, 1):
-                first = len(xs) == 1
                 self._least[q, a, b] = sample[q] if first else min(self._least[q, a, b], sample[q])
                 self._most[q, a, b] = sample[q] if first else max(self._most[q, a, b], sample[q])
         self._model = None
