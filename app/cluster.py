@@ -8,6 +8,8 @@ CPU-bound Python and would share the GIL otherwise) or an existing scheduler
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import logging
 import os
 from collections.abc import Iterator
@@ -36,6 +38,38 @@ class _NoProfiler(WorkerPlugin):
             callback = getattr(worker, "periodic_callbacks", {}).pop(name, None)
             if callback is not None:
                 callback.stop()
+
+
+# glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 4 << 20  # above the batch solve's MUMPS workspaces (M <= 200 intervals)
+
+
+def set_malloc_thresholds() -> bool:
+    """Raise glibc's mmap threshold to ``MMAP_THRESHOLD`` and its trim threshold to twice it
+    (glibc's own rule when it adjusts them itself); False where the C library has no
+    ``mallopt`` (not glibc: macOS, musl), which then keeps its own policy.
+
+    Why: Dask's nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``), which also freezes glibc's mmap threshold at
+    its initial 128 KiB. MUMPS then gets its factorisation workspace, at every IPOPT
+    iteration of the batch solve, as fresh pages from the kernel: a 3-day paper run under that
+    setting took 56.6k page faults instead of 14.7k, and 0.31-0.34 s of system time instead
+    of 0.09-0.13 s (docs/benchmarks.md, cluster). The run's numbers do not depend on it."""
+    name = ctypes.util.find_library("c")
+    libc = ctypes.CDLL(name) if name else None
+    mallopt = getattr(libc, "mallopt", None)
+    if mallopt is None:
+        return False
+    mmap_ok = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+    return bool(mmap_ok and mallopt(_M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD))
+
+
+class _MallocThresholds(WorkerPlugin):
+    """:func:`set_malloc_thresholds` on a worker (embedded or ``dask worker``)."""
+
+    def setup(self, worker: object) -> None:
+        set_malloc_thresholds()
 
 
 def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
@@ -74,6 +108,7 @@ def connect(
     try:  # on every worker, also later ones (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
         # in a worker's environment never starts it)
         client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
+        client.register_plugin(_MallocThresholds(), name="hierctl-malloc-thresholds")
         yield client
     finally:
         client.close()

@@ -251,3 +251,31 @@ def test_a_day_past_the_timeout_fails_the_run_and_restarts_its_worker(cluster) -
     with srv.client() as c:
         nxt = c.post("/runs", json={**RUN, "days": 1}).json()["id"]
         assert wait_for(c, nxt, finished, timeout=120)["status"] == "succeeded"
+
+
+def _faults_of_big_allocations() -> int:
+    """Minor page faults of 200 allocations of 1 MiB, each written and freed (in a worker)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        block = bytearray(1 << 20)  # malloc, zero-filled: every page written
+        del block
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator")
+def test_run_workers_reuse_freed_memory_instead_of_mapping_it_again() -> None:
+    """Dask's nanny freezes glibc's mmap threshold at 128 KiB (MALLOC_TRIM_THRESHOLD_), so a
+    worker maps and unmaps every larger block again; connect() raises it on every worker."""
+    from distributed import Client
+
+    from app.cluster import MMAP_THRESHOLD, connect, embedded_cluster
+
+    assert MMAP_THRESHOLD > 1 << 20
+    with embedded_cluster(1) as bare, Client(bare) as client:
+        dask_default = client.submit(_faults_of_big_allocations, pure=False).result()
+    with connect(None, workers=1) as client:
+        ours = client.submit(_faults_of_big_allocations, pure=False).result()
+    assert dask_default > 200 * 100  # ~256 fresh pages a block
+    assert ours < 2_000  # the first block's pages, then the heap's own
