@@ -42,7 +42,7 @@ class _NoProfiler(WorkerPlugin):
 
 # glibc's mallopt parameters (malloc.h)
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-MMAP_THRESHOLD = 4 << 20  # above the batch solve's MUMPS workspaces (M <= 200 intervals)
+MMAP_THRESHOLD = 4 << 20  # bytes; a paper run's faults fell to ~1.5 % with it (see below)
 
 
 def set_malloc_thresholds() -> bool:
@@ -53,9 +53,10 @@ def set_malloc_thresholds() -> bool:
     Why: Dask's nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``
     (``distributed.nanny.pre-spawn-environ``), which also freezes glibc's mmap threshold at
     its initial 128 KiB. MUMPS then gets its factorisation workspace, at every IPOPT
-    iteration of the batch solve, as fresh pages from the kernel: a 3-day paper run under that
-    setting took 56.6k page faults instead of 14.7k, and 0.31-0.34 s of system time instead
-    of 0.09-0.13 s (docs/benchmarks.md, cluster). The run's numbers do not depend on it."""
+    iteration of the batch solve, as fresh pages from the kernel: a 20-day paper run in a
+    worker took ~292k minor faults and 1.95 s of system time, with these thresholds ~4.5k and
+    0.46 s, 7 % of the run's CPU (bench/bench_worker_malloc.py, section ``worker-malloc`` of
+    docs/benchmarks.md). The run's numbers do not depend on it (the same traversal digest)."""
     name = ctypes.util.find_library("c")
     libc = ctypes.CDLL(name) if name else None
     mallopt = getattr(libc, "mallopt", None)

@@ -27,17 +27,18 @@ from bench.profile_level0 import digest
 from sim.engine import run
 from sim.presets import preset
 
-OPTIONS: dict[str, dict[str, Any]] = {
-    "default": {},
-    "fatrop": {"batch_solver": "fatrop"},
-    "batch intervals halved": {"batch_max_interval": 0.4},
-    "IPOPT tol 1e-4": {"ipopt_options": {"print_level": 0, "tol": 1e-4, "max_iter": 200}},
-}
-SETTING = {
-    "default": "`batch_solver` ipopt, `batch_max_interval` 0.2 s, IPOPT `tol` 1e-6",
-    "fatrop": '`batch_solver = "fatrop"` (same tolerance)',
-    "batch intervals halved": "`batch_max_interval = 0.4` (M halved on every edge)",
-    "IPOPT tol 1e-4": "`ipopt_options.tol = 1e-4`",
+# name: (what the table says, the Level0Settings overrides)
+OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
+    "default": ("`batch_solver` ipopt, `batch_max_interval` 0.2 s, IPOPT `tol` 1e-6", {}),
+    "fatrop": ('`batch_solver = "fatrop"` (same tolerance)', {"batch_solver": "fatrop"}),
+    "batch intervals halved": (
+        "`batch_max_interval = 0.4` (M halved on every edge)",
+        {"batch_max_interval": 0.4},
+    ),
+    "IPOPT tol 1e-4": (
+        "`ipopt_options.tol = 1e-4`",
+        {"ipopt_options": {"print_level": 0, "tol": 1e-4, "max_iter": 200}},
+    ),
 }
 
 
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("rounds", nargs="?", type=int, default=2)
     ap.add_argument("--write", action="store_true", help="write section level0-options")
     args = ap.parse_args(argv)
-    for option in OPTIONS.values():  # imports and each setting's solver builds, untimed
+    for _, option in OPTIONS.values():  # imports and each setting's solver builds, untimed
         one_run(0.95, 1, option)
     lines = [
         "## Level 0's cheaper solver settings: speed and what moves "
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> None:
     for pe in (0.95, 0.5):
         outs: dict[str, list[Outcome]] = {name: [] for name in OPTIONS}
         for r in range(args.rounds):
-            for name, option in OPTIONS.items():
+            for name, (_, option) in OPTIONS.items():
                 o = one_run(pe, args.days, option)
                 outs[name].append(o)
                 print(f"P_E {pe} round {r + 1} {name:24s} CPU {o.cpu_s:6.2f} s  served "
@@ -101,12 +102,12 @@ def main(argv: list[str] | None = None) -> None:
                       f"digest {o.digest}", flush=True)  # fmt: skip
         base = outs["default"][0]
         base_cpu = min(o.cpu_s for o in outs["default"])
-        for name in OPTIONS:
+        for name, (label, _) in OPTIONS.items():
             o, cpu = outs[name][0], min(x.cpu_s for x in outs[name])
             differ = sum(a != b for a, b in zip(o.served, base.served, strict=True))
             same = "yes" if o.digest == base.digest else "no"
             lines.append(
-                f"| {pe} | {SETTING[name]} | {cpu:.2f} | {cpu / base_cpu:.2f} | "
+                f"| {pe} | {label} | {cpu:.2f} | {cpu / base_cpu:.2f} | "
                 f"{sum(o.served)} | {differ} | {o.failures} | {o.fallbacks} | {same} |"
             )
     lines += [
