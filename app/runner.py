@@ -37,6 +37,7 @@ from app.history import day_bounds, level0_history, restore_history, start_bound
 from app.lifecycle import RunStatus, lease_expired, transition
 from sim.config import RunConfig
 from sim.engine import Engine
+from sim.quality import day_quality_of
 
 LEASE_S = 30.0  # a lease not renewed for this long has expired: its worker is taken for lost
 ATTEMPTS = 3  # claims of one run per queueing: a run that loses its worker more often fails
@@ -324,8 +325,9 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
                 _own(s, run_id, claim, lease.lease_s, days_done=day - first + 1,
                      day_started_at=utcnow())  # fmt: skip
                 store.store_day(
-                    s, run_id, result, day_bounds(engine, day), wall, engine.sa1.settings.directed
-                )
+                    s, run_id, result, day_bounds(engine, day), wall,
+                    engine.sa1.settings.directed, day_quality_of(result, cfg),
+                )  # fmt: skip
 
         _when_available(store_day, f"run {run_id}: day {day}")
         faults.between_days(day, last, run_id, cfg.seed, attempt, released)

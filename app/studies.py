@@ -31,6 +31,7 @@ from app.settings import Settings
 from sim.config import RunConfig
 from sim.findings import RunOutline
 from sim.presets import preset as load_preset
+from sim.quality import run_quality
 from sim.study import StudyRun, analyse
 from sim.world import generate_world
 
@@ -242,6 +243,7 @@ def _stored_days(
             DayRow.failures,
             DayRow.unservable,
             DayRow.wall_s,
+            DayRow.level0,
         )
         .where(DayRow.run_id.in_(ids))
         .order_by(DayRow.run_id, DayRow.day)
@@ -290,23 +292,42 @@ def study_runs(session: Session, study_id: int) -> list[StudyRun]:
     ]
 
 
+def _level0_totals(rows: list[Any]) -> dict[str, Any] | None:
+    """A run's Level 0 totals over its stored days (:func:`sim.quality.run_quality`); None
+    if any day was stored without its record (before migration 0007): unknown, not zero."""
+    if not rows or any(d.level0 is None for d in rows):
+        return None
+    return run_quality(d.level0 for d in rows)
+
+
 def study_table(session: Session, study_id: int) -> list[dict[str, Any]]:
-    """One row per cell, whatever its run's status (study.csv, study.json): what it served
-    and failed per day so far, its first failed day, the customers out of reach on day 1."""
+    """One row per cell, whatever its run's status (study.csv, study.json): what it planned,
+    served, failed and ran out of charge per day so far, its first failed day, the customers
+    out of reach on day 1, and Level 0's totals: what ``hierctl study compare`` pairs."""
     cells = study_cells(session, study_id)
-    days, _ = _stored_days(session, sorted({c.run_id for c in cells}))
+    ids = sorted({c.run_id for c in cells})
+    days, _ = _stored_days(session, ids)
+    vehicles = {
+        r.id: r.config["world"]["n_vehicles"]
+        for r in session.execute(select(RunRow.id, RunRow.config).where(RunRow.id.in_(ids)))
+    }
     table = []
     for c in cells:
         rows = days[c.run_id]
         first = next((i + 1 for i, d in enumerate(rows) if d.failures), None)
+        n_veh = vehicles.get(c.run_id)
         table.append(
             {
                 **c.model_dump(),
+                "n_vehicles": None if n_veh is None else int(n_veh),
                 "served_per_day": [d.customers_served for d in rows],
                 "planned_per_day": [d.customers_planned for d in rows],
+                "failures_per_day": [d.failures for d in rows],
+                "strands_per_day": [d.stranded for d in rows],
                 "failed_vehicle_days": sum(d.failures for d in rows),
                 "first_failure_day": first,
                 "unreachable_day1": len(rows[0].unservable) if rows else None,
+                "level0": _level0_totals(rows),
                 "wall_s": round(sum(d.wall_s for d in rows), 3),
             }
         )

@@ -168,6 +168,9 @@ class DayRow(Base):
     planning_s: Mapped[float] = mapped_column(Float)
     wall_s: Mapped[float] = mapped_column(Float)
     finished_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    # Level 0's record of the day (sim.quality.day_quality; migration 0007); NULL on days
+    # stored before it
+    level0: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
 
 
 class VehicleDayRow(Base):

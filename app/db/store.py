@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import io
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 from sqlalchemy import select
@@ -85,7 +86,9 @@ def _events(run_id: int, result: DayResult) -> list[EventRow]:
     return [e for _, _, e in timed]
 
 
-def day_row(run_id: int, result: DayResult, wall_s: float) -> DayRow:
+def day_row(
+    run_id: int, result: DayResult, wall_s: float, level0: dict[str, Any] | None = None
+) -> DayRow:
     return DayRow(
         run_id=run_id,
         day=result.day,
@@ -100,6 +103,7 @@ def day_row(run_id: int, result: DayResult, wall_s: float) -> DayRow:
         unservable=list(result.unservable),
         planning_s=result.planning_s,
         wall_s=wall_s,
+        level0=level0,
     )
 
 
@@ -110,13 +114,15 @@ def store_day(
     bounds: Iterable[tuple[int, int, EdgeDayBounds]],
     wall_s: float,
     directed: bool = False,
+    level0: dict[str, Any] | None = None,
 ) -> None:
     """Add every row of one finished day; ``bounds`` are (i, j, bounds) of the day's end.
 
-    ``directed``: SA1's ``level1.directed``, how observations are keyed (:func:`edge_key`).
+    ``directed``: SA1's ``level1.directed``, how observations are keyed (:func:`edge_key`);
+    ``level0``: the day's Level 0 record (:func:`sim.quality.day_quality`).
     """
     day = result.day
-    session.add(day_row(run_id, result, wall_s))
+    session.add(day_row(run_id, result, wall_s, level0))
     for v in result.vehicles:
         session.add(
             VehicleDayRow(
