@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import typer
 
+from app.commands import compare as compare_command
 from app.commands import db as db_command
 from app.commands import edge as edge_command
 from app.commands import reproduce as reproduce_command
@@ -51,12 +52,20 @@ cli.command(
     help="The paper's comparison: P_E = 0.95 against 0.5 on the same world, one overlay figure.",
     cls=FlagCommand,
 )(reproduce_command.reproduce)
-cli.command(
-    "study",
+study_cli = typer.Typer(add_completion=False, pretty_exceptions_enable=False, cls=FlagGroup)
+study_cli.callback(
+    invoke_without_command=True,
     help="The paper's findings as rates with 95 % intervals over many worlds, P_E values and "
-    "re-plan modes (every run a Dask task; resumable).",
-    cls=FlagCommand,
+    "re-plan modes (every run a Dask task; resumable). `study compare A B`: are two studies "
+    "equivalent?",
 )(study_command.study)
+study_cli.command(
+    "compare",
+    help="Two studies paired by world: per metric the mean difference with a 95 % interval "
+    "and a TOST equivalence verdict at its margin (exit 0 equivalent, 1 not, 2 usage).",
+    cls=FlagCommand,
+)(compare_command.compare)
+cli.add_typer(study_cli, name="study")
 cli.command(
     "serve",
     help="Start the REST service (uvicorn, OpenAPI at /docs) with its embedded run workers.",

@@ -34,8 +34,9 @@ formatted by :func:`pe_key` ("0.95"), days as keys are strings too ("8"). Layout
             "served_per_day": [BAND per day], "planned_per_day": [BAND per day],
             "customers_served": BAND, "served_day_mean": BAND,
             "first_failure_day": {"days": {"8": 3, "12": 1}, "none": 26},
-            "fail_rate": RATE, "worlds_failing": RATE}
+            "fail_rate": CRATE, "worlds_failing": RATE}
     RATE = {"k", "n", "rate" (None if n == 0), "lo", "hi"}   # Wilson 95 %
+    CRATE = RATE + {"n_worlds", "design_effect", "n_effective"}  # Wilson at n / deff
     BAND = {"mean", "lo", "hi", "n"}                          # Student-t 95 %
 """
 
@@ -89,9 +90,10 @@ def pe_key(p_e: float) -> str:
     return f"{p_e:g}"
 
 
-def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+def wilson(k: float, n: float, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval of k successes in n: stays in [0, 1] and is not empty at k = 0
-    or k = n, unlike the normal interval. n == 0 says nothing: (0.0, 1.0)."""
+    or k = n, unlike the normal interval. n == 0 says nothing: (0.0, 1.0). Effective
+    (non-integer) counts are allowed (:func:`clustered_rate`)."""
     if n == 0:
         return 0.0, 1.0
     if not 0 <= k <= n:
@@ -108,6 +110,30 @@ def rate(k: int, n: int) -> dict[str, Any]:
     """k of n as a RATE: the fraction (None if n == 0) and its Wilson interval."""
     lo, hi = wilson(k, n)
     return {"k": int(k), "n": int(n), "rate": k / n if n else None, "lo": lo, "hi": hi}
+
+
+def clustered_rate(failed: Sequence[int], trials: Sequence[int]) -> dict[str, Any]:
+    """A rate of events over trials that cluster by world (failed vehicle-days: a world whose
+    priors are wrong fails often): the pooled fraction Σk/Σn, with the Wilson interval at the
+    *effective* number of trials Σn / deff. The design effect deff is the ratio estimator's
+    variance between worlds (linearised, with k/(k−1) for k worlds) over the binomial
+    variance p(1−p)/Σn, floored at 1: never narrower than if the trials were independent;
+    1 when it cannot be estimated (fewer than two worlds, p = 0 or 1)."""
+    if len(failed) != len(trials):
+        raise ValueError(f"clustered_rate: {len(failed)} counts against {len(trials)} totals")
+    k, n, worlds = int(sum(failed)), int(sum(trials)), len(trials)
+    if n == 0:
+        return {**rate(0, 0), "n_worlds": worlds, "design_effect": 1.0, "n_effective": 0.0}
+    p = k / n
+    deff = 1.0
+    if worlds >= 2 and 0 < p < 1:
+        resid = np.asarray(failed, dtype=float) - p * np.asarray(trials, dtype=float)
+        var_between = worlds / (worlds - 1) * float(resid @ resid) / n**2
+        deff = max(1.0, var_between / (p * (1 - p) / n))
+    n_eff = n / deff
+    lo, hi = wilson(p * n_eff, n_eff)
+    return {"k": k, "n": n, "rate": p, "lo": lo, "hi": hi, "n_worlds": worlds,
+            "design_effect": deff, "n_effective": n_eff}  # fmt: skip
 
 
 def _decided_rate(decisions: Iterable[bool | None]) -> dict[str, Any]:
@@ -186,8 +212,6 @@ def _cell(p_e: float, replan: str, runs: Sequence[StudyRun]) -> dict[str, Any]:
             raise ValueError(f"seed {r.seed}: more failures a day than {r.n_vehicles} vehicles")
     served = [o.served for o in outs if len(o.served)]  # runs without served counts: none
     firsts = Counter(o.first_failure for o in outs)
-    failed = sum(sum(o.failures) for o in outs)
-    vehicle_days = sum(r.n_vehicles * len(r.outline.failures) for r in runs)
     return {
         "p_e": float(p_e),
         "replan": replan,
@@ -204,7 +228,9 @@ def _cell(p_e: float, replan: str, runs: Sequence[StudyRun]) -> dict[str, Any]:
             "days": {str(d): firsts[d] for d in sorted(d for d in firsts if d is not None)},
             "none": firsts[None],
         },
-        "fail_rate": rate(failed, vehicle_days),
+        "fail_rate": clustered_rate(
+            [sum(o.failures) for o in outs], [r.n_vehicles * len(r.outline.failures) for r in runs]
+        ),
         "worlds_failing": rate(sum(1 for o in outs if any(o.failures)), len(outs)),
     }
 
@@ -297,11 +323,12 @@ def _recommend(cells: dict[str, dict[str, Any]], mode: str, limit: float) -> dic
 def analyse(runs: Sequence[StudyRun], *, max_fail_rate: float | None = None) -> dict[str, Any]:
     """The study's statistics (layout in the module docstring).
 
-    ``fail_rate`` is the fraction of vehicle-days that failed with a Wilson interval; it treats
-    vehicle-days as independent while failures cluster within worlds (a world whose priors
-    are wrong fails often), so its interval is too narrow; ``worlds_failing``, the rate of
-    worlds with at least one failed vehicle-day, is the world-level view. The recommendation
-    per population and mode (with ``max_fail_rate``) uses ``fail_rate``'s upper bound.
+    ``fail_rate`` is the fraction of vehicle-days that failed, its interval on the world as
+    the unit (:func:`clustered_rate`: Wilson at the effective number of vehicle-days, with
+    its design effect beside it), since failures cluster within worlds; ``worlds_failing``,
+    the rate of worlds with at least one failed vehicle-day, is the other world-level view.
+    The recommendation per population and mode (with ``max_fail_rate``) uses
+    ``fail_rate``'s upper bound.
     """
     if max_fail_rate is not None and not 0.0 <= max_fail_rate <= 1.0:
         raise ValueError(f"max_fail_rate {max_fail_rate} is not a rate in [0, 1]")
@@ -383,7 +410,8 @@ def summary_lines(stats: dict[str, Any]) -> list[str]:
                 lines.append(
                     f"  P_E {pe} {mode}: {_worlds(c['n_worlds'])}, served/day "
                     f"{_band(c['served_day_mean'])}, fail ≤{fail_by} d {_pct(c['fail'])}, "
-                    f"failed vehicle-days {_pct(c['fail_rate'], 1)}"
+                    f"failed vehicle-days {_pct(c['fail_rate'], 1)} (design effect "
+                    f"{c['fail_rate']['design_effect']:.1f})"
                 )
         comp = ps["comparisons"]
         if any(comp.values()):

@@ -23,6 +23,7 @@ from pydantic import ValidationError
 from app.commands import checks
 from app.commands.checks import bad, output_dir
 from app.schemas.studies import StudyCreate
+from app.study_files import CSV_COLUMNS, csv_row
 from sim.config_file import read_config_file
 
 if TYPE_CHECKING:
@@ -74,7 +75,8 @@ def _eta(done: int, total: int, done0: int, elapsed: float) -> str:
 
 
 def study(
-    seeds: Annotated[str, typer.Option(help="Worlds: e.g. 0-49 or 0,3,7.")],
+    ctx: typer.Context,
+    seeds: Annotated[str | None, typer.Option(help="Worlds: e.g. 0-49 or 0,3,7.")] = None,
     preset_name: Annotated[str, typer.Option("--preset", help="Named preset.")] = "paper",
     pe: Annotated[str, typer.Option("--pe", help="P_E values, comma-separated.")] = "0.5,0.95",
     replan: Annotated[
@@ -116,8 +118,14 @@ def study(
     ] = None,
 ) -> None:
     """Every (seed, P_E, replan) run as one task; rates with 95 % intervals, paired tests,
-    figures. Resumable: the same command skips what is stored."""
+    figures. Resumable: the same command skips what is stored. `hierctl study compare A B`
+    tests two studies for equivalence."""
     import os
+
+    if ctx.invoked_subcommand is not None:
+        return
+    if seeds is None:
+        raise bad("--seeds", "required: the worlds of the study, e.g. --seeds 0-49")
 
     req = _spec(
         preset=preset_name,
@@ -288,15 +296,11 @@ def _report(
         "runs": table,
     }
     (out / "study.json").write_text(json.dumps(record, indent=2, ensure_ascii=False))
-    columns = [
-        *("population", "seed", "p_e", "replan", "run_id", "status", "served_per_day"),
-        *("failed_vehicle_days", "first_failure_day", "unreachable_day1", "wall_s"),
-    ]
     with (out / "study.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, columns, extrasaction="ignore")
+        w = csv.DictWriter(f, CSV_COLUMNS)
         w.writeheader()
         for r in table:
-            w.writerow({**r, "served_per_day": " ".join(map(str, r["served_per_day"]))})
+            w.writerow(csv_row(r))
     figures = study_figures.plot(stats, out)
     for line in summary_lines(stats):
         typer.echo(line)

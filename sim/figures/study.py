@@ -32,7 +32,8 @@ def _save(fig, path: Path) -> Path:
 
 
 def _fail_rate(stats: dict[str, Any], path: Path) -> Path:
-    """Failed vehicle-days (%) per P_E with Wilson 95 % bars: a line per mode, a marker per
+    """Failed vehicle-days (%) per P_E with 95 % bars on the world as the unit (Wilson at the
+    effective number of vehicle-days, sim.study.clustered_rate): a line per mode, a marker per
     population."""
     pes, modes = list(stats.get("p_e") or []), _modes(stats)
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -72,7 +73,7 @@ def _fail_rate(stats: dict[str, Any], path: Path) -> Path:
     ax.set_xlim(-0.5, max(len(pes), 1) - 0.5)
     ax.set_xlabel("P_E")
     ax.set_ylabel("failed vehicle-days [%]")
-    ax.set_title("failure rate per P_E (Wilson 95 % interval; vehicle-days as independent)")
+    ax.set_title("failure rate per P_E (95 % interval, the world as the unit)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     if drawn:

@@ -11,6 +11,7 @@ from sim.findings import RunOutline
 from sim.study import (
     StudyRun,
     analyse,
+    clustered_rate,
     exact_paired_binary,
     mean_band,
     paired_test,
@@ -132,7 +133,13 @@ def test_analyse_a_fixed_table() -> None:
     assert slow["safe"] == _rate(0, 1)  # seed 0: no strand in 14 of 20 days is undecided
     assert slow["fail"] == _rate(1, 2)
     assert slow["first_failure_day"] == {"days": {"3": 1}, "none": 1}
-    assert slow["fail_rate"] == _rate(1, 56)
+    # worlds 0 of 28 and 1 of 28 vehicle-days: p = 1/56, residuals ∓1/2, between-world
+    # variance 2·(1/2)/56² against binomial (1/56)(55/56)/56: design effect 56/55
+    assert slow["fail_rate"]["k"] == 1 and slow["fail_rate"]["n"] == 56
+    assert slow["fail_rate"]["design_effect"] == pytest.approx(56 / 55)
+    assert slow["fail_rate"]["n_effective"] == pytest.approx(55)
+    lo, hi = wilson(55 / 56, 55)
+    assert (slow["fail_rate"]["lo"], slow["fail_rate"]["hi"]) == pytest.approx((lo, hi))
     assert slow["worlds_failing"] == _rate(1, 2)
     assert slow["served_per_day"][0] == {"mean": 12.0, "lo": 12.0, "hi": 12.0, "n": 2}
     day3 = slow["served_per_day"][2]  # 12 and 13 - 4: mean 10.5, s/√n = 1.5
@@ -147,12 +154,21 @@ def test_analyse_a_fixed_table() -> None:
     assert fast["d1"] == _rate(3, 3) and fast["rise"] == _rate(2, 3)
     assert fast["safe"] == _rate(0, 1) and fast["fail"] == _rate(1, 3)
     assert fast["first_failure_day"] == {"days": {"5": 1, "8": 1}, "none": 1}
-    assert fast["fail_rate"] == _rate(2 + 3, 84)
+    # worlds 2, 3 and 0 of 28 vehicle-days: p = 5/84, residuals 1/3, 4/3, −5/3 (Σ² 14/3),
+    # between-world variance 3/2 · (14/3) / 84² = 7/7056 against (5/84)(79/84)/84:
+    # design effect 7 · 84 / 395
+    assert fast["fail_rate"]["k"] == 5 and fast["fail_rate"]["n"] == 84
+    assert fast["fail_rate"]["design_effect"] == pytest.approx(588 / 395)
+    lo, hi = wilson(5 / 84 * 84 * 395 / 588, 84 * 395 / 588)
+    assert (fast["fail_rate"]["lo"], fast["fail_rate"]["hi"]) == pytest.approx((lo, hi))
     assert fast["worlds_failing"] == _rate(2, 3)
     assert fast["customers_served"]["mean"] == pytest.approx((210 + 173 + 168) / 3)
 
     ondiv = pop["cells"]["0.5"]["on_divergence"]
-    assert ondiv["fail"] == _rate(0, 2) and ondiv["fail_rate"] == _rate(2, 56)
+    assert ondiv["fail"] == _rate(0, 2)
+    # 1 of 28 in each world: no clustering, the Wilson interval of 56 vehicle-days
+    assert ondiv["fail_rate"] == {**_rate(2, 56), "n_worlds": 2, "design_effect": 1.0,
+                                  "n_effective": 56.0}  # fmt: skip
     assert ondiv["first_failure_day"] == {"days": {"6": 1, "10": 1}, "none": 0}
 
     c = pop["comparisons"]
@@ -169,24 +185,26 @@ def test_analyse_a_fixed_table() -> None:
                                   "mean_y": 2.5, "mean_diff": -1.5, "statistic": 0.0,
                                   "p": 0.5, "ondiv": _rate(2, 2)}}  # fmt: skip
 
-    # at most 10 %: only 0.95's upper bound (1 of 56: 0.0945) passes; 0.5's is 5 of 84
+    # at most 10 %: only 0.95's upper bound (1 of 56 at design effect 56/55: 0.0955) passes;
+    # 0.5's is 5 of 84 at 1.49 (0.154)
     rec = pop["recommendation"]
     assert rec["never"]["p_e"] == 0.95 and rec["never"]["customers_served"] == 177.0
-    assert rec["never"]["fail_hi"] == wilson(1, 56)[1]
+    assert rec["never"]["fail_hi"] == pytest.approx(wilson(55 / 56, 55)[1])
     assert rec["never"]["statement"].startswith("never: P_E 0.95 serves the most customers")
     assert rec["on_divergence"] == {
         "p_e": None, "customers_served": None, "fail_hi": None,
         "statement": "on_divergence: no P_E in the study keeps failed vehicle-days at or "
         "under 0.1 at 95 % confidence (lowest upper bound: 0.121 at P_E 0.5)",
     }  # fmt: skip
-    # at most 15 %: both pass, 0.5 serves more (183.7 against 177 per run)
-    looser = analyse(_table(), max_fail_rate=0.15)["populations"]["all"]["recommendation"]
+    # at most 16 %: both pass, 0.5 serves more (183.7 against 177 per run)
+    looser = analyse(_table(), max_fail_rate=0.16)["populations"]["all"]["recommendation"]
     assert looser["never"]["p_e"] == 0.5 and looser["on_divergence"]["p_e"] == 0.5
 
     cond = s["populations"]["conditioned"]
     assert cond["n_worlds"] == 1 and list(cond["cells"]) == ["0.95"]
     assert cond["comparisons"] == {"fail": {}, "fast": {}, "ondiv": {}}  # no 0.5 to compare
-    assert cond["cells"]["0.95"]["never"]["fail_rate"] == _rate(0, 28)
+    assert cond["cells"]["0.95"]["never"]["fail_rate"] == {
+        **_rate(0, 28), "n_worlds": 1, "design_effect": 1.0, "n_effective": 28.0}  # fmt: skip
     assert cond["recommendation"]["never"]["p_e"] is None  # 0 of 28 is still ≤ 12.1 %
 
 
@@ -217,13 +235,28 @@ def test_summary_lines() -> None:
     lines = summary_lines(analyse(_table(), max_fail_rate=0.1))
     assert lines[0] == "population all: 3 worlds"
     # served per day 210/14, 173/14, 168/14: mean 13.119, s = 1.639, t(0.975, 2) = 4.3027,
-    # half-width 4.071; 1 of 3 out of charge by day 14; 5 of 84 failed vehicle-days
+    # half-width 4.071; 1 of 3 out of charge by day 14; 5 of 84 failed vehicle-days, Wilson
+    # at 84 / 1.489 effective vehicle-days
     assert lines[1] == (
         "  P_E 0.5 never: 3 worlds, served/day 13.1 [9.0, 17.2], fail ≤14 d 33 % [6, 79], "
-        "failed vehicle-days 6.0 % [2.6, 13.2]"
+        "failed vehicle-days 6.0 % [2.2, 15.4] (design effect 1.5)"
     )
     assert any("exact McNemar, 2 worlds" in line and "p = 1" in line for line in lines)
     assert any(line.startswith("    failed vehicle-days per world, P_E 0.5") and "p = 0.5" in line
                for line in lines)  # fmt: skip
     assert lines[-1].startswith("  recommendation, never: no P_E in the study")
     assert "population conditioned: 1 world" in lines
+
+
+def test_clustered_rate_is_never_narrower_than_independent_trials() -> None:
+    # equal worlds: no clustering beyond the binomial, design effect floored at 1
+    even = clustered_rate([1, 1, 1, 1], [10, 10, 10, 10])
+    assert even["design_effect"] == 1.0 and (even["lo"], even["hi"]) == wilson(4, 40)
+    # all failures in one world: the between-world variance is far above the binomial
+    one = clustered_rate([4, 0, 0, 0], [10, 10, 10, 10])
+    assert one["rate"] == 0.1 and one["design_effect"] > 3
+    assert one["hi"] > wilson(4, 40)[1]
+    # nothing failed: the Wilson bound of independent trials (no variance to estimate)
+    none = clustered_rate([0, 0], [20, 20])
+    assert none["design_effect"] == 1.0 and none["hi"] == wilson(0, 40)[1]
+    assert clustered_rate([], [])["rate"] is None
