@@ -37,6 +37,12 @@ def pct(rate: dict[str, Any], digits: int = 0) -> str:
     return f"{r:.{digits}f} % [{lo:.{digits}f}, {hi:.{digits}f}] ({rate['k']}/{rate['n']})"
 
 
+def deff(cell: dict[str, Any]) -> str:
+    """The failed vehicle-day rate's design effect (world clustering), where it has one."""
+    d = cell["fail_rate"].get("design_effect")
+    return "" if d is None else f" deff {d:.1f}"
+
+
 def band(b: dict[str, Any], digits: int = 1) -> str:
     if b["mean"] is None:
         return "–"
@@ -93,7 +99,7 @@ def population_section(name: str, pop: dict[str, Any], runs: list[dict[str, Any]
         for mode, c in modes.items():
             lines.append(
                 f"| {pe} | {mode} | {c['n_worlds']} | {pct(c['d1'])} | {pct(c['rise'])} | "
-                f"{pct(c['safe'])} | {pct(c['fail'])} | {pct(c['fail_rate'], 1)} | "
+                f"{pct(c['safe'])} | {pct(c['fail'])} | {pct(c['fail_rate'], 1)}{deff(c)} | "
                 f"{pct(c['worlds_failing'])} | {band(c['served_day_mean'])} | "
                 f"{band(c['customers_served'], 0)} |"
             )
@@ -143,7 +149,8 @@ def report(record: dict[str, Any]) -> str:
         "**rise** mean planned customers of the last 5 days above day 1; **safe** no vehicle "
         "out of charge in 20 days; out of charge within 14 days (the paper's failure at "
         "P_E 0.5). A *failed vehicle-day* is any failure: out of charge, late or not back "
-        "(its interval treats vehicle-days as independent; failures cluster within worlds, "
+        "(its interval takes the world as the unit: Wilson at the effective number of "
+        "vehicle-days, n / design effect, shown as *deff*; failures cluster within worlds, "
         "hence also *worlds with a failure*).",
         "",
     ]

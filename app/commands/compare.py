@@ -130,6 +130,9 @@ def compare(
     output_dir(out)
     sa, sb = _load(a, "A", database_url), _load(b, "B", database_url)
     sa.rows, sb.rows = _keep(sa.rows, fa), _keep(sb.rows, fb)
+    if not sa.rows or not sb.rows:
+        empty = sa if not sa.rows else sb
+        raise bad("A" if empty is sa else "B", f"{empty.name}: no cell left after the filters")
     fixed = {k for k in fa.keys() & fb.keys() if fa[k] != fb[k]}  # A's value against B's
     grid_names = {"p_e": "p_e", "seed": "seeds", "replan": "replan"}
     differ = differing_fields(sa, sb, ignore={grid_names[k] for k in fixed if k in grid_names})
@@ -137,9 +140,6 @@ def compare(
     if differ:
         raise bad("B", f"{sb.name} is not the study {sa.name} is: {differ[0]} "
                   "(--allow-different names the fields that may differ)")  # fmt: skip
-    if not sa.rows or not sb.rows:
-        empty = sa if not sa.rows else sb
-        raise bad("A" if empty is sa else "B", f"{empty.name}: no cell left after the filters")
     key = [k for k in CELL_KEY if k not in fixed]
     try:
         res = compare_rows(sa.rows, sb.rows, margins=margins, key=key)

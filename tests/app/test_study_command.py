@@ -53,6 +53,16 @@ def test_a_study_writes_its_table_statistics_and_figures(tmp_path) -> None:
     again = json.loads((out / "study.json").read_text())
     assert again["stats"] == record["stats"] and again["span_s"] == record["span_s"]
     assert again["workers"] is None  # nothing was left to run
+    # the stored study against its own study.json: the same rows, every difference 0
+    r3 = runner.invoke(cli, ["study", "compare", "1", str(out / "study.json"), "--out",
+                             str(tmp_path / "cmp"), "--database-url",
+                             f"sqlite:///{tmp_path / 'h.db'}"])  # fmt: skip
+    assert r3.exit_code == 0, r3.output
+    assert "4 paired cells over 2 worlds" in r3.output and "EQUIVALENT" in r3.output
+    r4 = runner.invoke(cli, ["study", "compare", "7", str(out / "study.json"), "--out",
+                             str(tmp_path / "cmp"), "--database-url",
+                             f"sqlite:///{tmp_path / 'h.db'}"])  # fmt: skip
+    assert r4.exit_code == 2 and "study 7: not in the database" in r4.output, r4.output
 
 
 def test_bad_input_is_a_message(tmp_path, monkeypatch) -> None:

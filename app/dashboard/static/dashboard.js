@@ -1940,7 +1940,7 @@ function renderStudyCharts(stats, key) {
 }
 
 // (a) failed vehicle-days [%] per P_E (evenly spaced categories: the values crowd near 1),
-// Wilson 95 % bars; a line per re-plan mode (colour) and population (marker, dash), side by side
+// 95 % bars on the world as the unit (Wilson at the effective vehicle-days, sim.study.clustered_rate); a line per re-plan mode (colour) and population (marker, dash), side by side
 function drawFailRate(stats, key) {
   const pes = stats.p_e;
   const modes = stats.replan;
