@@ -228,7 +228,7 @@ def planning_problem(world: World) -> ProblemData:
     cfg = world.config
     _, t_hi, _, e_hi = world.prior_bounds()
     return ProblemData(
-        kinds=tuple(k.value for k in world.kinds),
+        kinds=world.kinds,
         time=t_hi,
         energy=e_hi,
         fleet_size=cfg.n_vehicles,
