@@ -54,7 +54,7 @@ class RunConfig(BaseModel):
         description="Overrides of Level 1 (SA1/DM1) settings except p_e, which is set above.",
     )
     focus_edge: tuple[int, int] = Field(
-        None,  # type: ignore[assignment]  # resolved by _default_focus_edge
+        None,  # resolved by _default_focus_edge
         validate_default=True,
         description="Directed edge (i, j) of the Fig. 5 plot of planned vs executed; unset "
         "(or None): (0, n_customers), from the depot to the last customer, (0, 20) in the "

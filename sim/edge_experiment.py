@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,9 @@ class EdgeConfigError(ValueError):
         self.field, self.reason = field, reason
 
 
-def run_edge_experiment(cfg: EdgeExperimentConfig, agent: Level0Agent | None = None) -> dict:
+def run_edge_experiment(
+    cfg: EdgeExperimentConfig, agent: Level0Agent | None = None
+) -> dict[str, Any]:
     """Returns plain data: {"iterations": [...], "config": {...}, "analytic_min_time": T}."""
     rng = np.random.default_rng(cfg.seed)
     agent = agent or Level0Agent(cfg.settings)

@@ -32,7 +32,8 @@ _DROPPED = {"timing", "planning_s", "trace", "plan_t", "plan_soc"}
 
 def of_run(result: RunResult) -> dict[str, Any]:
     """The run's results as a reference tree (plain JSON data)."""
-    return _strip(to_dict(result))
+    tree: dict[str, Any] = _strip(to_dict(result))
+    return tree
 
 
 def _strip(x: Any) -> Any:

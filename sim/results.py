@@ -33,7 +33,8 @@ def _adapter(tp: Any) -> TypeAdapter[Any]:
 
 def plain(obj: Any, tp: Any = None) -> Any:
     """``obj`` (a record, or a value of type ``tp``) as JSON data: NaN/inf become null."""
-    return json.loads(_adapter(type(obj) if tp is None else tp).dump_json(obj))
+    target: Any = type(obj) if tp is None else tp
+    return json.loads(_adapter(target).dump_json(obj))
 
 
 @dataclass

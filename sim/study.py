@@ -261,7 +261,8 @@ def _comparisons(cells: Cells, modes: Sequence[str], pes: Sequence[str]) -> dict
             "y": slow_k,
             **exact_paired_binary([u for u, _ in decided], [v for _, v in decided]),
         }
-        sums = [(early_planned(b), early_planned(a)) for b, a in pairs if faster(b, a) is not None]
+        early = [(early_planned(b), early_planned(a)) for b, a in pairs]
+        sums = [(u, v) for u, v in early if u is not None and v is not None]  # faster() decided
         out["fast"][mode] = {
             "x": fast_k,
             "y": slow_k,

@@ -22,11 +22,12 @@ from controllers.agent import Level0Agent
 from controllers.dynamics import SOC, Constraints
 from controllers.signals import EdgeTrajectory
 from planners.charging import charge_at
+from planners.problem import NodeKind
 from planners.signals import EdgeObservation, Stop, VehiclePlan
 from sim.drive import drive_steps
 from sim.plant import Plant
 from sim.results import PlanRecord, Trace, Traversal, VehicleDay, Visit
-from sim.world import NodeKind, World
+from sim.world import World
 
 STALL_STEPS = 30  # at rest off the node this long (3 s > a turn on the spot) = stalled
 MAX_RESTARTS = 3
@@ -133,7 +134,12 @@ class _Day:
     def now(self) -> float:
         return self.clock_base + self.clock_steps * self.agent.settings.dt
 
-    def record(self, u=(0.0, 0.0), edge=(-1, -1), pi0=(math.nan, math.nan)) -> None:
+    def record(
+        self,
+        u: tuple[float, float] = (0.0, 0.0),
+        edge: tuple[int, int] = (-1, -1),
+        pi0: tuple[float, float] = (math.nan, math.nan),
+    ) -> None:
         if self.ctx.record_traces:
             self.buf.add(self.now(), self.x, u, edge, pi0)
 

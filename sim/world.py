@@ -193,7 +193,8 @@ class World:
     def distances(self) -> np.ndarray:
         """Straight-line distance between every pair of nodes [m]."""
         diff = self.positions[:, None, :] - self.positions[None, :, :]
-        return np.hypot(diff[..., 0], diff[..., 1])
+        d: np.ndarray = np.hypot(diff[..., 0], diff[..., 1])
+        return d
 
     def nodes_of(self, kind: NodeKind) -> list[int]:
         return [i for i, k in enumerate(self.kinds) if k is kind]
@@ -205,7 +206,8 @@ class World:
         rng = np.random.default_rng([self.seed, 1, day])
         u = np.triu(rng.uniform(size=(self.n_nodes, self.n_nodes)), 1)
         u = u + u.T
-        return self.alpha_lo + u * (self.alpha_hi - self.alpha_lo)
+        alpha: np.ndarray = self.alpha_lo + u * (self.alpha_hi - self.alpha_lo)
+        return alpha
 
     def prior_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Conservative priors (a_min, b_max) of eq. (pe) for time and energy per edge.
@@ -317,4 +319,5 @@ def _apply_edges(
 def _symmetric(m: np.ndarray) -> np.ndarray:
     """Mirror the upper triangle so that R_ij and R_ji share their parameters."""
     upper = np.triu(m, 1)
-    return upper + upper.T + np.diag(np.diag(m))
+    out: np.ndarray = upper + upper.T + np.diag(np.diag(m))
+    return out

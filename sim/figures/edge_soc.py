@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,17 +45,23 @@ def most_driven(data: dict[str, Any]) -> tuple[int, int] | None:
     return min(counts, key=lambda e: (e[0] != depot, -counts[e], e))
 
 
-def shown_edge(data: dict[str, Any], edge: tuple[int, int]) -> tuple[int, int]:
+def _pair(edge: Sequence[int]) -> tuple[int, int]:
+    """An edge as a pair (a run's JSON gives its focus edge as a list)."""
+    i, j = edge
+    return i, j
+
+
+def shown_edge(data: dict[str, Any], edge: Sequence[int]) -> tuple[int, int]:
     """``edge`` if it was driven, else :func:`most_driven` (``edge`` if nothing was)."""
-    if traversals_of(data, edge):
-        return tuple(edge)
-    return most_driven(data) or tuple(edge)
+    if traversals_of(data, _pair(edge)):
+        return _pair(edge)
+    return most_driven(data) or _pair(edge)
 
 
 def plot(data: dict[str, Any], path: str | Path, edge: tuple[int, int] | None = None) -> Path:
     """Fig. 5 on ``edge`` (default: the run's ``focus_edge``). If that edge was not driven,
     the most driven edge out of the depot stands in, and the title says so."""
-    asked = tuple(edge or data["config"]["focus_edge"])
+    asked = _pair(edge or data["config"]["focus_edge"])
     edge = shown_edge(data, asked)
     trs = traversals_of(data, edge)
     note = ""

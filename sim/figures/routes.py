@@ -7,6 +7,7 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 _KIND_STYLE = {"depot": ("red", "s", "depot"), "customer": ("tab:blue", "o", "customer"),
                "charger": ("green", "^", "charger")}  # fmt: skip
@@ -24,7 +25,7 @@ def _label_offset(pos: np.ndarray, i: int, points: float = 9.0) -> tuple[float, 
     return float(points * away[0]), float(points * away[1])
 
 
-def _panel(ax, data: dict[str, Any], day: dict[str, Any]) -> None:
+def _panel(ax: Axes, data: dict[str, Any], day: dict[str, Any]) -> None:
     pos = np.asarray(data["world"]["positions"])
     kinds = data["world"]["kinds"]
     for v in day["vehicles"]:

@@ -11,6 +11,9 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt  # sim.figures has chosen the Agg back end
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 _MARKERS = ["o", "s", "^", "D", "v"]  # per population in the failure-rate figure
@@ -20,11 +23,11 @@ def _modes(stats: dict[str, Any]) -> list[str]:
     return list(stats.get("replan") or []) or ["(none)"]
 
 
-def _no_data(ax, text: str = "no runs in this study") -> None:
+def _no_data(ax: Axes, text: str = "no runs in this study") -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes)
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -42,7 +45,9 @@ def _fail_rate(stats: dict[str, Any], path: Path) -> Path:
     width = 0.3 / lines  # side by side around each P_E, so the bars do not overlap
     for j, (pop, ps) in enumerate(stats["populations"].items()):
         for m, mode in enumerate(modes):
-            xs, ys, err = [], [], [[], []]
+            xs: list[float] = []
+            ys: list[float] = []
+            err: list[list[float]] = [[], []]
             for i, pe in enumerate(pes):
                 c = ps["cells"].get(pe, {}).get(mode)
                 if c is None or c["fail_rate"]["rate"] is None:
@@ -81,8 +86,11 @@ def _fail_rate(stats: dict[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
-def _grid(stats: dict[str, Any], height: float = 3.2):
-    """One panel per (population, mode): rows populations, columns modes."""
+def _grid(
+    stats: dict[str, Any], height: float = 3.2
+) -> tuple[Figure, np.ndarray, list[str], list[str]]:
+    """One panel per (population, mode): rows populations, columns modes (``squeeze=False``:
+    the axes are always a 2-d array)."""
     pops, modes = list(stats["populations"]) or ["(none)"], _modes(stats)
     fig, axes = plt.subplots(
         len(pops),

@@ -10,6 +10,7 @@ STATIONS_COORD_SECTION (station ids), DEPOT_SECTION (ids ended by -1) and EOF. N
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pydantic import ValidationError
@@ -51,7 +52,7 @@ def parse_evrp(text: str, source: str) -> WorldSource:
             raise WorldFileError(source, f"section {name} missing (read to the end)", last, name)
     warnings: list[str] = []
 
-    def number(key: str, kind: type = float) -> float:
+    def number(key: str, kind: Callable[[str], float] = float) -> float:
         value, line = parsed.headers[key]
         try:
             return kind(value)
@@ -246,4 +247,4 @@ def _node(
     nid: int, kind: str, coords: dict[int, tuple[float, float, int]], scale: float
 ) -> LayoutNode:
     x, y, _ = coords[nid]
-    return LayoutNode(id=nid, kind=kind, x=x * scale, y=y * scale)  # type: ignore[arg-type]
+    return LayoutNode(id=nid, kind=kind, x=x * scale, y=y * scale)

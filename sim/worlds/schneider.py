@@ -87,8 +87,7 @@ def parse_evrptw(text: str, source: str) -> WorldSource:
     horizon = depot[4][2]  # the depot's DueDate: the day's end
     warnings = _dropped(nodes, params, scale, second_per_unit, horizon, q, g)
     layout_nodes = [
-        LayoutNode(id=sid, kind=kind, x=x * scale, y=y * scale)  # type: ignore[arg-type]
-        for sid, kind, x, y, _, _ in nodes
+        LayoutNode(id=sid, kind=kind, x=x * scale, y=y * scale) for sid, kind, x, y, _, _ in nodes
     ]
     try:
         layout = Layout(nodes=layout_nodes)
