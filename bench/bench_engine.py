@@ -14,64 +14,34 @@ import time
 from bench._report import machine_line, write_section
 from sim.engine import run
 from sim.presets import preset
+from sim.quality import day_quality_of, run_quality
 from sim.results import RunResult
-from sim.world import generate_world
 
 TARGET_S = 60.0
 
 
 def level0_checks(res: RunResult, cfg) -> tuple[int, int, int, int, int, int, int, int, float]:
-    """Level 0 inside the engine, over the whole run.
+    """Level 0 inside the engine, over the whole run (sim/quality.py is their one home).
 
     (pairs, rises): consecutive traversals of the same directed edge by the same vehicle from
     the same predecessor, both with feasible batch plans, and how many took > 1 step longer;
     (same, same_rises): the subset where Level 0's model α̂ and SOC_ref were unchanged;
-    (checked, below): node arrivals whose plan held under the true α (on every edge so far,
-    α_true × Level 0's planned path length fitted in the planned energy bound), and how many
-    of them arrived below SOC_ref; (below_alpha, beyond, worst): how many of those had a true
-    α above Level 0's α̂ on the edge (Level 0 then plans with too low a rate and can only come
-    close), how many were short by more than the SOC of the arrival tolerance (α_true ×
-    node_tolerance: a node counts as reached anywhere within it, so path lengths, and arrival
-    SOCs, are defined only up to that), and the largest shortfall.
+    (checked, below): node arrivals whose plan held under the true α, and how many arrived
+    below SOC_ref; (below_alpha, beyond, worst): how many of those had a true α above α̂,
+    how many were short by more than the arrival tolerance's SOC, and the largest shortfall.
     """
-    dt = cfg.level0.dt
-    world = generate_world(cfg.world, cfg.seed)
-    last: dict[tuple[int, int, int, int], tuple[float, float, float]] = {}
-    pairs = rises = same = same_rises = checked = below = below_alpha = beyond = 0
-    tol = cfg.level0.node_tolerance
-    worst = 0.0
-    for day in res.days:
-        alpha = world.alpha_for_day(day.day)
-        for v in day.vehicles:
-            for k, tr in enumerate(v.traversals):
-                pred = v.traversals[k - 1].from_node if k else -1
-                key = (v.vehicle, pred, tr.from_node, tr.to_node)
-                if tr.arrived and not tr.soc_violated and not tr.restarts:
-                    if key in last:
-                        t0, a0, s0 = last[key]
-                        rose = tr.executed_time > t0 + dt + 1e-9
-                        pairs += 1
-                        rises += rose
-                        if a0 == tr.alpha_hat and abs(s0 - tr.soc_ref) < 1e-9:
-                            same += 1
-                            same_rises += rose
-                    last[key] = (tr.executed_time, tr.alpha_hat, tr.soc_ref)
-            plan, ok = v.plans[0], True
-            for k in range(1, min(len(v.visits), len(plan.nodes))):
-                a, b = plan.nodes[k - 1], plan.nodes[k]
-                tr = v.traversals[k - 1]
-                start = plan.soc_ref[k - 1] + cfg.world.charge_rate * plan.charge_time[k - 1]
-                path = tr.planned_energy / tr.alpha_hat
-                ok &= alpha[a, b] * path <= start - plan.soc_ref[k]
-                if ok and start <= cfg.world.battery:
-                    checked += 1
-                    short = v.visits[k].planned_soc - v.visits[k].soc
-                    if short > 1e-6:
-                        below += 1
-                        below_alpha += tr.alpha_true > tr.alpha_hat
-                        beyond += short > tr.alpha_true * tol
-                        worst = max(worst, short)
-    return pairs, rises, same, same_rises, checked, below, below_alpha, beyond, worst
+    q = run_quality(day_quality_of(d, cfg) for d in res.days)
+    return (
+        q["repeated_traversals"],
+        q["time_rises"],
+        q["repeated_same_model"],
+        q["time_rises_same_model"],
+        q["arrivals_checked"],
+        q["arrivals_below"],
+        q["arrivals_below_alpha_above"],
+        q["arrivals_below_beyond_tol"],
+        q["worst_shortfall"],
+    )
 
 
 def main(days: int = 20, rounds: int = 1) -> None:
