@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from contextlib import closing
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -51,7 +51,7 @@ def parse_seeds(text: str) -> list[int]:
         raise typer.BadParameter(f"--seeds: {e}") from None
 
 
-def _outline(config: dict) -> RunOutline:
+def _outline(config: dict[str, Any]) -> RunOutline:
     """One run on a Dask worker, reduced to what the checks read."""
     from sim.engine import run
 
@@ -146,6 +146,10 @@ def reproduce(
             help="Also run P_E 0.5 with on_divergence re-planning (decides the ondiv check).",
         ),
     ] = False,
+    figures: Annotated[
+        bool,
+        typer.Option("--figures/--no-figures", help="Draw the overlay and each run's figures."),
+    ] = True,
 ) -> None:
     """P_E = 0.95 vs 0.5 (plan once a day), one overlay figure, the summary and the paper's
     findings (sim.findings) printed and written to findings.json."""
@@ -177,14 +181,16 @@ def reproduce(
     for d in (out, *(out / RUNS[label][2] for label in labels)):
         output_dir(d)
     runs: dict[str, RunResult] = {}
+    data: dict[str, dict[str, Any]] = {}  # each run serialised once, for files and figures
     for label, cfg in by_label.items():
         typer.echo(label)
         res = run_with_progress(cfg, label=label)
         typer.echo(day_table(res))
-        write_outputs(res, out / RUNS[label][2])
+        data[label] = to_dict(res)
+        write_outputs(res, out / RUNS[label][2], figures, data[label])
         runs[label] = res
-    never = {k: v for k, v in runs.items() if RUNS[k][1] == "never"}
-    fig = compare.plot({k: to_dict(v) for k, v in never.items()}, out / "reproduce_pe.png")
+    never = {k: v for k, v in data.items() if RUNS[k][1] == "never"}
+    fig = compare.plot(never, out / "reproduce_pe.png") if figures else None
     typer.echo("summary")
     for label, r in runs.items():
         typer.echo("  " + summary(label, r))
@@ -197,4 +203,4 @@ def reproduce(
     path = out / "findings.json"
     record = {"seed": cfg0.seed, "passed": findings.passed, "measured": findings.measured}
     path.write_text(json.dumps(record, indent=2, ensure_ascii=False))
-    typer.echo(f"wrote {fig}, {path} and per-run results under {out}")
+    typer.echo(f"wrote {f'{fig}, ' if fig else ''}{path} and per-run results under {out}")

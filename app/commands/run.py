@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,7 +13,7 @@ from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from sim.config import RunConfig, validation_message
 from sim.presets import preset
-from sim.results import DayResult, RunResult, save_json, to_dict
+from sim.results import DayResult, RunResult, to_dict
 from sim.worlds import WorldFileError, read_world
 
 
@@ -116,13 +117,20 @@ def timing_line(result: RunResult) -> str:
     )
 
 
-def write_outputs(result: RunResult, out: Path) -> list[Path]:
-    """results.json and the figures into ``out`` (checked by ``output_dir`` before the run)."""
+def write_outputs(
+    result: RunResult, out: Path, figures: bool = True, data: dict[str, Any] | None = None
+) -> list[Path]:
+    """results.json and (unless ``figures`` is off) the figures into ``out`` (checked by
+    ``output_dir`` before the run). The run is serialised once (``data``: already
+    serialised by the caller), for the file and the figures alike: on a 20-day run each
+    :func:`to_dict` costs about a second (bench/bench_cli_outputs.py)."""
     from sim.figures import save_all
 
     out.mkdir(parents=True, exist_ok=True)
-    path = save_json(result, out / "results.json")
-    return [path, *save_all(to_dict(result), out)]
+    data = to_dict(result) if data is None else data
+    path = out / "results.json"
+    path.write_text(json.dumps(data, separators=(",", ":")))
+    return [path, *(save_all(data, out) if figures else [])]
 
 
 def run(
@@ -149,6 +157,9 @@ def run(
     out: Annotated[Path, typer.Option(help="Output directory (results.json, PNGs).")] = Path(
         "out/run"
     ),
+    figures: Annotated[
+        bool, typer.Option("--figures/--no-figures", help="Draw Fig. 3, 4 and 5 (PNGs).")
+    ] = True,
 ) -> None:
     """Run the hierarchy day after day; print a table per day, write results.json and figures."""
     fe = None
@@ -185,5 +196,5 @@ def run(
         raise typer.Exit(130) from None
     typer.echo(day_table(result))
     typer.echo(timing_line(result))
-    for p in write_outputs(result, out):
+    for p in write_outputs(result, out, figures):
         typer.echo(f"wrote {p}")

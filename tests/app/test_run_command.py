@@ -33,6 +33,19 @@ def test_run_writes_results_and_figures(tmp_path) -> None:
         assert (out / name).stat().st_size > 1000
 
 
+def test_no_figures_writes_the_same_results_and_no_png(tmp_path) -> None:
+    args = ["run", "--preset", "small", "--days", "1", "--seed", "2"]
+    r = runner.invoke(cli, [*args, "--no-figures", "--out", str(tmp_path / "a")])
+    assert r.exit_code == 0, r.output
+    assert not list((tmp_path / "a").glob("*.png"))
+    r = runner.invoke(cli, [*args, "--out", str(tmp_path / "b")])
+    a, b = (json.loads((tmp_path / d / "results.json").read_text()) for d in "ab")
+    a.pop("timing"), b.pop("timing")  # wall times differ run to run
+    for d in (*a["days"], *b["days"]):
+        d.pop("planning_s")
+    assert a == b
+
+
 def test_run_reads_a_toml_config(tmp_path) -> None:
     cfg = tmp_path / "c.toml"
     cfg.write_text('days = 1\nreplan = "on_divergence"\n[world]\ntime_limit = 250.0\n')
@@ -74,6 +87,11 @@ def test_reproduce_runs_both_rates_on_one_world(tmp_path) -> None:
     assert set(findings["passed"]) == {"d1", "rise", "safe", "fast", "fail", "ondiv"}
     assert findings["passed"]["rise"] is None  # one day cannot show a rise
     assert "the paper's findings on this world (seed 0, 1 day)" in r.output
+    r = runner.invoke(cli, ["reproduce", "--preset", "small", "--days", "1", "--no-figures",
+                            "--out", str(tmp_path / "bare")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert not list((tmp_path / "bare").rglob("*.png"))
+    assert (tmp_path / "bare" / "findings.json").is_file()
 
 
 def test_reproduce_across_seeds_gives_each_worlds_findings(tmp_path) -> None:
