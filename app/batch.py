@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from contextlib import ExitStack, contextmanager, nullcontext, suppress
 from typing import Any, TypeVar
 
@@ -59,7 +59,7 @@ def ctrl_c_for_us_only() -> Iterator[None]:
 
 def run_on_dask(
     fn: Callable[..., R], tasks: Sequence[tuple[Any, ...]], scheduler: str | None, jobs: int
-) -> Iterator[tuple[int, R]]:
+) -> Generator[tuple[int, R], None, None]:
     """``fn(*task)`` for each task as one Dask task; ``(index, result)`` as each finishes.
 
     On an embedded cluster of ``jobs`` single-threaded processes, or on ``scheduler``'s
@@ -77,7 +77,7 @@ def run_on_dask(
             if not scheduler:
                 raise
             raise cluster.SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}") from None
-        futures: list[Future] = []
+        futures: list[Future[R]] = []
         try:
             if tasks:
                 futures = client.map(fn, *zip(*tasks, strict=True), pure=False)

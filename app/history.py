@@ -33,14 +33,14 @@ def restore_history(
     samples = [
         EdgeSample(o.day, o.vehicle, o.from_node, o.to_node, o.time, o.energy) for o in observations
     ]
-    driven = [d for tr in traces if tr.data is not None for d in _driven(tr)]
+    driven = [d for tr in traces if tr.data is not None for d in _driven(tr, tr.data)]
     return engine.restore(samples, driven)
 
 
-def _driven(tr: TraceRow) -> Iterator[DrivenTraversal]:
-    """The traversals of one stored vehicle-day: per traversal, the trace rows of its steps
-    (the state before each) and the row after them (its final state)."""
-    cols = store.unpack_trace(tr.data)
+def _driven(tr: TraceRow, data: bytes) -> Iterator[DrivenTraversal]:
+    """The traversals of one stored vehicle-day (its trace ``data``): per traversal, the trace
+    rows of its steps (the state before each) and the row after them (its final state)."""
+    cols = store.unpack_trace(data)
     n_rows = len(cols["t"])
     for t in tr.traversals:
         i0, i1 = int(t["trace_start"]), int(t["trace_end"])

@@ -21,6 +21,7 @@ from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session
 
 from app.db.models import EventRow, RunRow, utcnow
+from app.db.session import rowcount
 from app.errors import Conflict, NotFound
 
 
@@ -100,15 +101,14 @@ def transition(
         guards.append(RunRow.lease_expires_at < utcnow())
     guards += [getattr(RunRow, k) == v for k, v in (where or {}).items()]
     if t.target is None:
-        n = session.execute(delete(RunRow).where(*guards)).rowcount
+        n = rowcount(session, delete(RunRow).where(*guards))
     else:
         changes: dict[str, Any] = {"status": t.target.value, "updated_at": utcnow()}
         if t.target is not R:
             changes |= {"claim": None, "lease_expires_at": None, "day_started_at": None}
         if t.target in (S, F, C):
             changes |= {"finished_at": utcnow(), "cancel_requested": False}
-        n = session.execute(update(RunRow).where(*guards).values(**changes, **(values or {})))
-        n = n.rowcount
+        n = rowcount(session, update(RunRow).where(*guards).values(**changes, **(values or {})))
     if n:
         if t.target is not None and t.target is not R:
             kind = "queued" if t.target is Q else "run_finished"
@@ -134,11 +134,12 @@ def request_cancel(session: Session, run_id: int) -> None:
     of the day in progress (cancel is cooperative: a day is never cut short)."""
     if transition(session, run_id, "cancel"):
         return
-    n = session.execute(
+    n = rowcount(
+        session,
         update(RunRow)
         .where(RunRow.id == run_id, RunRow.status == R.value)
-        .values(cancel_requested=True)
-    ).rowcount
+        .values(cancel_requested=True),
+    )
     if not n:
         refuse(session, run_id, "cancel")
 

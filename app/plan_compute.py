@@ -44,7 +44,9 @@ def problem_of(body: PlanRequest) -> ProblemData:
         raise InvalidInput(reason or msg, names.get(field, field) if reason else None) from None
 
 
-def compute(body: dict[str, Any], level1: dict[str, Any], labels: int, seconds: float) -> dict:
+def compute(
+    body: dict[str, Any], level1: dict[str, Any], labels: int, seconds: float
+) -> dict[str, Any]:
     """The plan of the (validated) request ``body``, as the JSON of a PlanResponse."""
     req = PlanRequest.model_validate(body)
     problem = problem_of(req)
@@ -60,5 +62,5 @@ def compute(body: dict[str, Any], level1: dict[str, Any], labels: int, seconds: 
         total_time=fleet.total_time,
         solve_s=dt,
         optimal=budget.reached is None,
-        bound=budget.reached,  # type: ignore[arg-type]
+        bound=budget.reached,
     ).model_dump(mode="json")

@@ -19,6 +19,7 @@ import time
 import warnings
 from collections.abc import Awaitable, Callable
 from multiprocessing.connection import Connection
+from types import FrameType
 from typing import Any
 
 from starlette.concurrency import run_in_threadpool
@@ -33,6 +34,9 @@ _CTX = multiprocessing.get_context("forkserver")
 warnings.filterwarnings(
     "ignore", r"'[\w.]+' found in sys\.modules after import", RuntimeWarning, "runpy"
 )
+# what _child passes to app.plan_compute.compute: body, level1, labels, seconds
+ComputeArgs = tuple[dict[str, Any], dict[str, Any], int, float]
+_Handler = Callable[[int, FrameType | None], Any]  # a Python-level signal handler
 POLL_S = 0.02  # how often a waiting request looks at its planner and its client
 RETRY_AFTER_S = 5
 
@@ -51,7 +55,7 @@ class PlanFailed(ApiError):
     retry_after = RETRY_AFTER_S
 
 
-def _child(conn: Connection, args: tuple, memory_bytes: int) -> None:
+def _child(conn: Connection, args: ComputeArgs, memory_bytes: int) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
     from app.plan_compute import compute
 
@@ -106,15 +110,18 @@ class PlanPool:
             if not callable(prev):
                 continue
 
-            def handler(signum: int, frame: Any, prev: Callable = prev) -> None:
+            def handler(signum: int, frame: FrameType | None, prev: _Handler = prev) -> None:
                 self.stop_all()
                 prev(signum, frame)
 
             signal.signal(sig, handler)
 
     async def run(
-        self, body: dict, level1: dict, is_disconnected: Callable[[], Awaitable[bool]]
-    ) -> dict:
+        self,
+        body: dict[str, Any],
+        level1: dict[str, Any],
+        is_disconnected: Callable[[], Awaitable[bool]],
+    ) -> dict[str, Any]:
         """The plan's PlanResponse JSON, or an ApiError (429, 422, 503)."""
         s = self.settings
         if self.stopping:
@@ -122,7 +129,7 @@ class PlanPool:
         if len(self.running) >= s.plan_concurrency:
             raise Busy(f"{s.plan_concurrency} plans are being computed; retry later")
         recv, send = _CTX.Pipe(duplex=False)
-        args = (body, level1, s.plan_work_labels, s.plan_work_s)
+        args: ComputeArgs = (body, level1, s.plan_work_labels, s.plan_work_s)
         proc = _CTX.Process(target=_child, args=(send, args, s.plan_memory_mb << 20), daemon=True)
         self.running.add(proc)
         try:
@@ -136,7 +143,8 @@ class PlanPool:
             await run_in_threadpool(proc.join)
             recv.close()
         if kind == "ok":
-            return value
+            plan: dict[str, Any] = value
+            return plan
         if kind == "invalid":
             raise InvalidInput(*value)
         if kind == "memory":
@@ -154,7 +162,8 @@ class PlanPool:
             dead = False
             if recv.poll():
                 try:
-                    return recv.recv()
+                    answer: tuple[str, Any] = recv.recv()
+                    return answer
                 except EOFError:  # it ended without an answer: killed or crashed
                     dead = True
             elif not proc.is_alive():

@@ -31,7 +31,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app import faults
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
-from app.db.session import db_reason, make_engine, make_session_factory
+from app.db.session import db_reason, make_engine, make_session_factory, rowcount
 from app.errors import public_reason
 from app.history import day_bounds, level0_history, restore_history, start_bounds
 from app.lifecycle import RunStatus, lease_expired, transition
@@ -93,8 +93,8 @@ class _Lease(threading.Thread):
         while not self.done.wait(self.lease_s / 3):
             try:
                 with self.factory.begin() as s:
-                    n = s.execute(_held(self.run_id, self.claim).values(**_renewal(self.lease_s)))
-                if not n.rowcount:
+                    n = rowcount(s, _held(self.run_id, self.claim).values(**_renewal(self.lease_s)))
+                if not n:
                     self.lost.set()
                     return
             except OperationalError as e:  # the next renewal may get through in time
@@ -256,9 +256,7 @@ def _own(s: Session, run_id: int, claim: str, lease_s: float, **values: object) 
     """The first statement of every write: a guarded UPDATE that renews the lease, atomic
     with what follows (on SQLite it takes the write lock): no day is written for a run that
     is no longer ours."""
-    n = s.execute(
-        _held(run_id, claim).values(updated_at=utcnow(), **_renewal(lease_s), **values)
-    ).rowcount
+    n = rowcount(s, _held(run_id, claim).values(updated_at=utcnow(), **_renewal(lease_s), **values))
     if not n:
         raise Stop
 

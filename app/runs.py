@@ -71,7 +71,7 @@ def run_out(run: RunRow, outcome: tuple[int, float | None] | None = None) -> Run
     total = run.last_day - run.first_day + 1
     return RunOut(
         id=run.id,
-        status=run.status,  # type: ignore[arg-type]
+        status=run.status,
         preset=run.preset,
         seed=run.seed,
         p_e=run.p_e,

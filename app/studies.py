@@ -22,6 +22,7 @@ from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from app.db.models import DayRow, RunRow, StudyRow, StudyRunRow, VehicleDayRow
+from app.db.session import rowcount
 from app.errors import Conflict, InvalidInput, NotFound
 from app.lifecycle import ACTIVE, RunStatus, request_cancel, transition
 from app.runs import apply_overrides, create_run, resume_run
@@ -82,7 +83,7 @@ def create_study(session: Session, req: StudyCreate, settings: Settings) -> tupl
     dialect = session.get_bind().dialect.name
     insert = postgresql_insert if dialect == "postgresql" else sqlite_insert
     stmt = insert(StudyRow).values(**values).on_conflict_do_nothing(index_elements=["key"])
-    if not session.execute(stmt).rowcount:
+    if not rowcount(session, stmt):
         return session.scalars(select(StudyRow).where(StudyRow.key == key)).one(), False
     study = session.scalars(select(StudyRow).where(StudyRow.key == key)).one()
     runs: set[int] = set()
@@ -352,7 +353,7 @@ def study_stats(
         .join(RunRow, RunRow.id == StudyRunRow.run_id)
         .where(StudyRunRow.study_id == study.id, RunRow.status == RunStatus.SUCCEEDED)
     ).one()
-    key = (session.get_bind().url, study.id, study.key, tuple(done), limit)
+    key = (session.get_bind().engine.url, study.id, study.key, tuple(done), limit)
     if key in _STATS_CACHE:
         _STATS_CACHE.move_to_end(key)
         return _STATS_CACHE[key]
@@ -373,7 +374,7 @@ def study_out(session: Session, study: StudyRow, *, with_stats: bool = True) -> 
     progress, statuses = _progress(session, study)
     return StudyOut(
         id=study.id,
-        status=study_status(statuses),  # type: ignore[arg-type]
+        status=study_status(statuses),
         spec=study.spec,
         progress=progress,
         created_at=study.created_at,

@@ -55,7 +55,7 @@ class Supervisor:
         self.lease_s, self.day_timeout_s = settings.lease_s, settings.day_timeout_s
         self.attempts, self.busy_timeout_ms = settings.run_attempts, settings.sqlite_busy_timeout_ms
         self.watch_s, self.runs = watch_s, runs
-        self.futures: dict[str, tuple[int, Future]] = {}
+        self.futures: dict[str, tuple[int, Future[str]]] = {}  # of execute_run
         self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
         self._lock = threading.Lock()
         self._stop = threading.Event()

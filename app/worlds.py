@@ -97,7 +97,7 @@ def world_summary(row: WorldRow) -> WorldSummary:
     cfg = row.config
     return WorldSummary(
         id=row.id,
-        source=row.source,  # type: ignore[arg-type]
+        source=row.source,
         name=row.name,
         description=row.description,
         seed=row.seed,

@@ -24,8 +24,10 @@ def get_db(request: Request) -> Iterator[Session]:
 
 
 def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
+    settings: Settings = request.app.state.settings  # set by app.main.create_app
+    return settings
 
 
 def get_supervisor(request: Request) -> Supervisor:
-    return request.app.state.supervisor
+    supervisor: Supervisor = request.app.state.supervisor  # set by the lifespan
+    return supervisor

@@ -11,6 +11,8 @@ on a path is a 204 whose ``Allow`` lists its methods. A database that cannot be 
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -39,7 +41,7 @@ class ErrorBody(BaseModel):
     errors: list[FieldError]
 
 
-def body(reason: str, field: str | None = None) -> dict:
+def body(reason: str, field: str | None = None) -> dict[str, Any]:
     return {"detail": f"{field}: {reason}" if field else reason,
             "errors": [{"field": field, "reason": reason}]}  # fmt: skip
 
@@ -63,14 +65,14 @@ def allowed_methods(request: Request) -> list[str]:
     return sorted(methods)
 
 
-def _field(loc: tuple | list) -> str:
+def _field(loc: Sequence[Any]) -> str:
     parts = [str(p) for p in loc]
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
     return ".".join(parts) or "body"
 
 
-def _error(e: dict) -> dict[str, str]:
+def _error(e: dict[str, Any]) -> dict[str, str]:
     if e.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
         where = e["loc"][1] if len(e["loc"]) > 1 else "?"
         why = (e.get("ctx") or {}).get("error", e["msg"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from pydantic import ValidationError
@@ -15,7 +15,7 @@ from controllers.settings import Level0Settings
 from sim.edge_experiment import EdgeConfigError, EdgeExperimentConfig, run_edge_experiment
 
 
-def _flags(it: dict) -> str:
+def _flags(it: dict[str, Any]) -> str:
     return (
         ("D" if it["deadline_violated"] else "")
         + ("S" if it["soc_violated"] else "")

@@ -8,10 +8,14 @@ classes through ``cls=``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import typer
 import typer.core
+
+if TYPE_CHECKING:
+    # typer vendors click: the Context its commands' get_params() takes is this base class
+    # of typer.Context (typer exports no public name for it)
+    from typer._click.core import Context
 
 
 def _plain_flags(params: list[Any]) -> list[Any]:
@@ -23,10 +27,10 @@ def _plain_flags(params: list[Any]) -> list[Any]:
 
 
 class FlagCommand(typer.core.TyperCommand):
-    def get_params(self, ctx: typer.Context) -> list[Any]:
+    def get_params(self, ctx: Context) -> list[Any]:
         return _plain_flags(super().get_params(ctx))
 
 
 class FlagGroup(typer.core.TyperGroup):
-    def get_params(self, ctx: typer.Context) -> list[Any]:
+    def get_params(self, ctx: Context) -> list[Any]:
         return _plain_flags(super().get_params(ctx))

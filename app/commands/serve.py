@@ -88,8 +88,10 @@ def serve(
             port=port,
             workers=workers,
             log_level=log_level,
-            # then requests still in progress are cancelled (a plan's process is killed)
-            timeout_graceful_shutdown=settings.shutdown_grace_s,
+            # then requests still in progress are cancelled (a plan's process is killed);
+            # uvicorn declares an int but passes it to asyncio.timeout, which takes seconds
+            # as a float (uvicorn/server.py): a fractional grace is honoured as given
+            timeout_graceful_shutdown=settings.shutdown_grace_s,  # type: ignore[arg-type]
         )
     finally:
         if cluster is not None:

@@ -2,8 +2,18 @@
 
 from __future__ import annotations
 
-from sqlalchemy import Engine, create_engine, event
+from typing import Any, cast
+
+from sqlalchemy import CursorResult, Engine, Executable, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
+
+
+def rowcount(session: Session, statement: Executable) -> int:
+    """Execute an UPDATE, DELETE or INSERT in ``session``; the number of rows it matched.
+
+    ``Session.execute`` is typed as returning a plain ``Result`` whatever the statement; for
+    DML it is a ``CursorResult``, the one that has ``rowcount``."""
+    return cast("CursorResult[Any]", session.execute(statement)).rowcount
 
 
 def db_reason(e: BaseException) -> str:

@@ -34,7 +34,8 @@ TRACE_FIELDS = tuple(f.name for f in dataclasses.fields(Trace))  # the stored co
 
 def _null(x: float | None) -> float | None:
     """A float column's value: NaN/inf stored as null, as in the JSON columns."""
-    return plain(x, float | None)
+    value: float | None = plain(x, float | None)
+    return value
 
 
 def pack_trace(trace: Trace) -> bytes:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import BaseModel
 
 
@@ -26,6 +28,6 @@ class EdgeTruth(BaseModel):
 class WorldOut(BaseModel):
     id: int
     seed: int
-    config: dict
+    config: dict[str, Any]
     nodes: list[NodeOut]
     edges: list[EdgeTruth]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import json
 from collections.abc import AsyncIterator
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Header, Query, Request
 from fastapi.responses import StreamingResponse
@@ -34,7 +34,12 @@ HEARTBEAT_S = 15.0
 
 
 def _format(e: EventRow) -> str:
-    data = {"id": e.id, "kind": e.kind, "day": e.day, "created_at": e.created_at.isoformat()}
+    data: dict[str, Any] = {
+        "id": e.id,
+        "kind": e.kind,
+        "day": e.day,
+        "created_at": e.created_at.isoformat(),
+    }
     data.update(e.data)
     if "error" in data:  # a failure's reason as the run serves it: no traceback, no paths
         data["error"] = public_reason(data["error"])

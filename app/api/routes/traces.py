@@ -44,7 +44,8 @@ def _rows(n: int, every: int) -> np.ndarray:
 
 
 def _col(a: np.ndarray) -> list[Any]:
-    return plain(a, Array)
+    column: list[Any] = plain(a, Array)
+    return column
 
 
 @router.get(
