@@ -46,8 +46,8 @@ def parse(spec: str) -> list[Fault]:
             raise ValueError(f"{VARIABLE}: {rule!r} is not ACTION@day=D[@seed=S][@run=ID]"
                              "[@until=PATH]")  # fmt: skip
         seed, run = fields.get("seed"), fields.get("run")
-        faults.append(Fault(action, int(fields["day"]), seed and int(seed), run and int(run),
-                            fields.get("until")))  # fmt: skip
+        faults.append(Fault(action, int(fields["day"]), None if seed is None else int(seed),
+                            None if run is None else int(run), fields.get("until")))  # fmt: skip
     return faults
 
 

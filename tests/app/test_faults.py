@@ -15,6 +15,9 @@ def test_rules_parse_with_their_optional_limits() -> None:
     for bad in ("pause", "stop@day=1", "pause@day=1@when=2"):
         with pytest.raises(ValueError, match="ACTION@day=D"):
             faults.parse(bad)
+    for empty in ("crash@day=1@seed=", "crash@day=1@run="):  # not a rule that never applies
+        with pytest.raises(ValueError, match="invalid literal"):
+            faults.parse(empty)
 
 
 def test_a_pause_holds_until_released_and_never_after_the_last_day(monkeypatch) -> None:
