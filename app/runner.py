@@ -295,8 +295,11 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
         what = f"run {run_id}: {action}"
         _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
 
-    def released() -> bool:  # a test's pause (app.faults) ends with what ends the run
-        return lease.lost.is_set() or _worker()[1] or _cancel_requested(factory, run_id, claim)
+    def released() -> bool:  # a test's pause (app.faults) ends with what ends the run:
+        # a lost lease, a closing worker, a cancel (True) or a run no longer ours (None)
+        if lease.lost.is_set() or _worker()[1]:
+            return True
+        return _cancel_requested(factory, run_id, claim) is not False
 
     _when_available(start, f"run {run_id}: start")
     faults.between_days(next_day - 1, last, run_id, cfg.seed, attempt, released)

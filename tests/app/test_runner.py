@@ -11,6 +11,7 @@ from datetime import timedelta
 import pytest
 from sqlalchemy import func, select, update
 
+from app import faults
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
@@ -138,6 +139,34 @@ def test_a_task_whose_lease_is_taken_stops_without_writing(db) -> None:
     assert result == ["stopped"]
     assert len(_days(factory, run_id)) <= n_days + 0  # nothing after the theft
     assert _run(factory, run_id).claim == "thief"
+
+
+def test_a_paused_task_whose_lease_is_taken_stops_at_once(db, tmp_path, monkeypatch) -> None:
+    """A test's pause between days (app/faults.py) ends with what ends the run: the run held
+    under another claim ends it at the next look, not at the lease's next renewal (a third
+    of lease_s, here 200 s)."""
+    url, factory = db
+    go = tmp_path / "go"  # the pause's own way out, should this test fail
+    monkeypatch.setenv(faults.VARIABLE, f"pause@day=1@seed=2@until={go}")
+    run_id = _queue(factory, 3)
+    result: list[str] = []
+    task = threading.Thread(
+        target=lambda: result.append(execute_run(run_id, url, 0, 0, lease_s=600.0)), daemon=True
+    )
+    task.start()
+    try:
+        t0 = time.monotonic()
+        while _run(factory, run_id).days_done < 1:
+            assert time.monotonic() - t0 < 120
+            time.sleep(0.05)
+        with factory.begin() as s:
+            s.execute(update(RunRow).where(RunRow.id == run_id).values(claim="thief"))
+        task.join(timeout=30)
+        assert result == ["stopped"]
+        assert _days(factory, run_id) == [1] and _run(factory, run_id).claim == "thief"
+    finally:
+        go.touch()
+        task.join(timeout=120)
 
 
 def test_cancel_is_honoured_at_the_next_day(db) -> None:
