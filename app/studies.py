@@ -151,9 +151,12 @@ def resume_study(session: Session, study_id: int) -> list[int]:
     )
     resumed = []
     for run_id in ids:
+        run = session.get(RunRow, run_id, populate_existing=True)
+        if run is None:  # deleted meanwhile (DELETE /runs/{id} of a stopped run)
+            continue
         try:
-            resume_run(session, session.get(RunRow, run_id, populate_existing=True))
-        except Conflict:  # resumed or deleted meanwhile
+            resume_run(session, run)
+        except Conflict:  # resumed meanwhile
             continue
         resumed.append(run_id)
     return resumed

@@ -142,6 +142,23 @@ def test_cancel_resume_and_delete_go_through_the_run_state_machine(factory) -> N
         assert s.scalar(select(func.count()).select_from(StudyRunRow)) == 0
 
 
+def test_resume_skips_a_run_deleted_meanwhile(factory, monkeypatch) -> None:
+    """A stopped run of the study deleted (DELETE /runs/{id}) after resume_study read the
+    ids and before it re-reads that run: session.get finds no row, and the rest resume."""
+    _, f = factory
+    sid, _, ids = _create(f, seeds="0")
+    with f.begin() as s:
+        cancel_study(s, sid)
+    with f.begin() as s:
+        real_get = s.get
+
+        def get(cls, ident, **kw):  # the row of ids[0] gone, as on another connection
+            return None if cls is RunRow and ident == ids[0] else real_get(cls, ident, **kw)
+
+        monkeypatch.setattr(s, "get", get)
+        assert resume_study(s, sid) == ids[1:]
+
+
 def test_statistics_are_computed_from_the_stored_days(factory) -> None:
     url, f = factory
     sid, _, ids = _create(f, seeds="0-1")
