@@ -123,10 +123,16 @@ def test_integers_beyond_64_bits_are_422(app_server, first_run) -> None:
             r = c.post("/runs", json=body)
             assert r.status_code == 422 and r.json()["errors"][0]["field"] == field, r.text
         # an event id past any stored one: nothing newer, the stream ends cleanly
+        for last in (str(big), "9" * 5000):  # int() refuses more than 4300 digits
+            r = c.get(
+                f"/runs/{rid}/events", params={"follow": False}, headers={"Last-Event-ID": last}
+            )
+            assert r.status_code == 200 and "event:" not in r.text
+        # not an id (a digit to str.isdigit(), not to int()): ignored, the stream starts over
         r = c.get(
-            f"/runs/{rid}/events", params={"follow": False}, headers={"Last-Event-ID": str(big)}
+            f"/runs/{rid}/events", params={"follow": False}, headers={"Last-Event-ID": b"\xb2"}
         )
-        assert r.status_code == 200 and "event:" not in r.text
+        assert r.status_code == 200 and "event: run_started" in r.text
 
 
 def test_list_runs_is_paginated(app_server, first_run) -> None:

@@ -46,6 +46,17 @@ def _format(e: EventRow) -> str:
     return f"id: {e.id}\nevent: {e.kind}\ndata: {json.dumps(data)}\n\n"
 
 
+def _event_id(header: str | None) -> int | None:
+    """A Last-Event-ID header as the id to resume after: None unless it is ASCII digits (what
+    this stream sends as ids; str.isdigit() alone also passes "²", which int() refuses), and
+    an id beyond any the database can hold capped there: no event is newer (int() refuses
+    more than 4300 digits)."""
+    if not header or not (header.isascii() and header.isdigit()):
+        return None
+    digits = header.lstrip("0") or "0"
+    return DB_INT_MAX if len(digits) > len(str(DB_INT_MAX)) else min(int(digits), DB_INT_MAX)
+
+
 @router.get(
     "/{run_id}/events",
     summary="Server-sent events of a run",
@@ -92,10 +103,10 @@ async def events(
             return older or 0
 
     begun = await run_in_threadpool(begin)
-    # a reconnecting EventSource sends Last-Event-ID: it resumes there, whatever the query;
-    # an id beyond any the database can hold: no event is newer
-    resumed = bool(last_event_id and last_event_id.isdigit())
-    start = min(int(last_event_id), DB_INT_MAX) if resumed else begun
+    # a reconnecting EventSource sends Last-Event-ID: it resumes there, whatever the query
+    resumed_at = _event_id(last_event_id)
+    resumed = resumed_at is not None
+    start = begun if resumed_at is None else resumed_at
 
     def fetch(last: int) -> tuple[list[EventRow], str]:
         with factory() as s:
