@@ -103,18 +103,25 @@ def _bang_bang(t: np.ndarray, distance: float, v_max: float, a_max: float) -> np
 
 
 class BatchOCP:
-    """The batch problem; one IPOPT instance per interval count M, built on first use."""
+    """The batch problem; one solver instance per back end and interval count M, built on
+    first use. With ``batch_solver = "fatrop"`` a problem fatrop fails is solved again on
+    IPOPT (the same problem, the same start) before it counts as failed; the plan says so
+    (``solver_fallback``)."""
 
     def __init__(self, settings: Level0Settings | None = None) -> None:
         self.settings = settings or Level0Settings()
-        self._solvers: dict[int, ca.Function] = {}
+        self._solvers: dict[tuple[str, int], ca.Function] = {}
 
-    def _solver(self, m: int) -> ca.Function:
-        if m in self._solvers:
-            return self._solvers[m]
-        if self.settings.batch_solver == "fatrop":
-            self._solvers[m] = self._fatrop_solver(m)
-            return self._solvers[m]
+    def _backends(self) -> tuple[str, ...]:
+        """The back ends in the order tried: the chosen one, then IPOPT if it was not."""
+        return ("fatrop", "ipopt") if self.settings.batch_solver == "fatrop" else ("ipopt",)
+
+    def _solver(self, m: int, kind: str = "ipopt") -> ca.Function:
+        if (kind, m) in self._solvers:
+            return self._solvers[kind, m]
+        if kind == "fatrop":
+            self._solvers[kind, m] = self._fatrop_solver(m)
+            return self._solvers[kind, m]
         s = self.settings
         t_f = ca.SX.sym("T")
         x = ca.SX.sym("x", NX, m + 1)
@@ -136,7 +143,7 @@ class BatchOCP:
         opts = {"print_time": False, **{f"ipopt.{k}": v for k, v in s.ipopt_options.items()}}
         opts.setdefault("ipopt.sb", "yes")
         solver = ca.nlpsol(f"batch_{m}", "ipopt", nlp, opts)
-        self._solvers[m] = solver
+        self._solvers[kind, m] = solver
         return solver
 
     def _fatrop_solver(self, m: int) -> ca.Function:
@@ -183,25 +190,27 @@ class BatchOCP:
         }
         return ca.nlpsol(f"batch_fatrop_{m}", "fatrop", nlp, opts)
 
-    def _pack(self, m: int, t: float, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
-        """The decision vector (or its bounds) of the solver's layout from T, x (m+1 rows)
-        and u (m rows)."""
-        if self.settings.batch_solver == "fatrop":
+    def _pack(
+        self, m: int, t: float, xs: np.ndarray, us: np.ndarray, kind: str = "ipopt"
+    ) -> np.ndarray:
+        """The decision vector (or its bounds) of back end ``kind``'s layout from T, x (m+1
+        rows) and u (m rows)."""
+        if kind == "fatrop":
             stages = [np.concatenate([xs[k], [t], us[k]]) for k in range(m)]
             return np.concatenate([*stages, xs[m], [t]])
         return np.concatenate([[t], xs.ravel(), us.ravel()])
 
-    def _unpack(self, m: int, w: np.ndarray) -> tuple[float, np.ndarray]:
-        """T and the states (m+1 rows) of a decision vector of the solver's layout."""
-        if self.settings.batch_solver == "fatrop":
+    def _unpack(self, m: int, w: np.ndarray, kind: str = "ipopt") -> tuple[float, np.ndarray]:
+        """T and the states (m+1 rows) of a decision vector of back end ``kind``'s layout."""
+        if kind == "fatrop":
             stage = NX + 1 + NU
             xs = np.array([w[k * stage : k * stage + NX] for k in range(m + 1)])
             return float(w[m * stage + NX]), xs
         return float(w[0]), w[1 : 1 + NX * (m + 1)].reshape(m + 1, NX)
 
-    def _rows(self, m: int) -> int:
-        """Constraint rows of the solver's problem (the last is SOC_T >= SOC_ref)."""
-        per_stage = NX + 1 if self.settings.batch_solver == "fatrop" else NX
+    def _rows(self, m: int, kind: str = "ipopt") -> int:
+        """Constraint rows of back end ``kind``'s problem (the last is SOC_T >= SOC_ref)."""
+        per_stage = NX + 1 if kind == "fatrop" else NX
         return NX + per_stage * m + 4
 
     def intervals_for(self, t_guess: float) -> int:
@@ -250,35 +259,23 @@ class BatchOCP:
         t_guess, _, _ = self._guess(x0, length, v_max, 2)
         m = self.intervals_for(t_guess)
         t_g, xs_g, us_g = self._guess(x0, length, v_max, m)
-        xlo, xhi = cons.state_bounds()
-        ulo, uhi = cons.input_bounds()
-        lbx = self._pack(m, 1e-3, np.tile(xlo, (m + 1, 1)), np.tile(ulo, (m, 1)))
-        ubx = self._pack(m, 1e5, np.tile(xhi, (m + 1, 1)), np.tile(uhi, (m, 1)))
-        ng = self._rows(m)
-        lbg, ubg = np.zeros(ng), np.zeros(ng)
-        ubg[-1] = np.inf
-        x_init = self._pack(m, t_g, xs_g, us_g)
-        solver = self._solver(m)
         t0 = time.perf_counter()
         # SOC_ref provably out of reach: the solve with SOC_T >= SOC_ref can only fail (after
         # many iterations, ~5x a normal solve), so go straight to the solve without the row;
         # the same answer as failing first, since both start from x_init
         soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
-        soc_relaxed = False
-        sol = None
+        soc_relaxed = fallback = False
+        sol, solved_by = None, "ipopt"
         for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
-            if s.batch_solver == "fatrop":  # IPOPT reports a Ctrl-C in its stats, fatrop not
-                out = call_keeping_ctrl_c(
-                    solver, x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-                )
-            else:
-                out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            stats = solver.stats()
-            raise_if_interrupted(stats)
-            if stats["success"]:
-                sol = np.asarray(out["x"]).ravel()
-                soc_relaxed = soc_param == _SOC_OFF
+            for kind in self._backends():
+                out = self._call(m, kind, p, (t_g, xs_g, us_g), cons)
+                if out is not None:
+                    sol, solved_by = out, kind
+                    soc_relaxed = soc_param == _SOC_OFF
+                    fallback = kind != self._backends()[0]
+                    break
+            if sol is not None:
                 break
             # retry without SOC_T >= SOC_ref (the delivered plan decides the flag below)
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -293,7 +290,7 @@ class BatchOCP:
             t_star, xs, _ = self._guess(x0, length, v_max, fine)
             xs[-1, :2], xs[-1, V] = (length, 0.0), 0.0
         else:
-            t_star, xs = self._unpack(m, sol)
+            t_star, xs = self._unpack(m, sol, solved_by)
         states, inputs = self.resample(t_star, xs, cons, alpha_hat)
         # The flag says whether the *delivered* plan falls short of SOC_ref, beyond what
         # resampling onto the dt grid moves its arrival (≤ α̂ × ~7 mm measured): a free solve
@@ -312,9 +309,37 @@ class BatchOCP:
             # the plan was solved without SOC_T >= SOC_ref: that row was out of reach, or its
             # solve failed (then the plan may still meet SOC_ref; soc_violated says)
             "soc_relaxed": soc_relaxed,
+            # the chosen back end (fatrop) failed this problem and IPOPT solved it
+            "solver_fallback": fallback,
             "solve_ms": solve_ms,
             "intervals": m,
         }
+
+    def _call(
+        self,
+        m: int,
+        kind: str,
+        p: np.ndarray,
+        guess: tuple[float, np.ndarray, np.ndarray],
+        cons: Constraints,
+    ) -> np.ndarray | None:
+        """One solve on back end ``kind`` from the guess; its solution, None if it failed."""
+        xlo, xhi = cons.state_bounds()
+        ulo, uhi = cons.input_bounds()
+        lbx = self._pack(m, 1e-3, np.tile(xlo, (m + 1, 1)), np.tile(ulo, (m, 1)), kind)
+        ubx = self._pack(m, 1e5, np.tile(xhi, (m + 1, 1)), np.tile(uhi, (m, 1)), kind)
+        ng = self._rows(m, kind)
+        lbg, ubg = np.zeros(ng), np.zeros(ng)
+        ubg[-1] = np.inf
+        x_init = self._pack(m, *guess, kind)
+        solver = self._solver(m, kind)
+        if kind == "fatrop":  # IPOPT reports a Ctrl-C in its stats, fatrop not
+            out = call_keeping_ctrl_c(solver, x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        else:
+            out = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        raise_if_interrupted(stats)
+        return np.asarray(out["x"]).ravel() if stats["success"] else None
 
     def soc_out_of_reach(
         self, x0: np.ndarray, length: float, alpha_hat: float, soc_ref: float

@@ -147,6 +147,7 @@ class DecisionMaker0:
             solve_ms=r["solve_ms"],
             intervals=r["intervals"],
             soc_relaxed=r["soc_relaxed"],
+            solver_fallback=r["solver_fallback"],
         )
         if r["solver_failed"]:
             self.counters.failures += 1

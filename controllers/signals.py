@@ -34,6 +34,8 @@ class BatchPlan:
     intervals: int
     # solved without SOC_T >= SOC_ref: out of reach, or the solve with that row failed
     soc_relaxed: bool = False
+    # the chosen back end (fatrop) failed and IPOPT solved the problem instead
+    solver_fallback: bool = False
 
     @property
     def planned_time(self) -> float:

@@ -13,7 +13,8 @@ builds (``sim.equivalence``):
   with α̂ and SOC_ref unchanged, where the second took more than one control step longer:
   the safe set of eq. (lmpc) should make that impossible;
 - **LMPC fallbacks**: steps where the LMPC's QP failed and the shifted batch plan was
-  applied instead.
+  applied instead (and, counted beside them, batch plans that fatrop failed and IPOPT
+  solved, ``batch_fallbacks``).
 
 A day's record (:func:`day_quality`) is day-local plain data, stored with the day
 (``days.level0``); the time rises pair traversals across days, so each day keeps its
@@ -38,13 +39,14 @@ def day_quality(
     """One day's Level 0 record: the arrival checks, fallbacks and its eligible drives."""
     checked = below = below_alpha = beyond = 0
     worst = 0.0
-    fallbacks = restarts = relaxed = 0
+    fallbacks = restarts = relaxed = batch_fallbacks = 0
     drives: list[list[float | int]] = []
     for v in day.vehicles:
         for k, tr in enumerate(v.traversals):
             fallbacks += tr.fallbacks
             restarts += tr.restarts
             relaxed += tr.soc_relaxed
+            batch_fallbacks += tr.batch_fallback
             if tr.arrived and not tr.soc_violated and not tr.restarts:
                 pred = v.traversals[k - 1].from_node if k else -1
                 drives.append([v.vehicle, pred, tr.from_node, tr.to_node, tr.executed_time,
@@ -78,6 +80,7 @@ def day_quality(
         "lmpc_fallbacks": fallbacks,
         "restarts": restarts,
         "soc_relaxed": relaxed,
+        "batch_fallbacks": batch_fallbacks,
         "drives": drives,
     }
 
@@ -101,6 +104,7 @@ _SUMMED = (
     "lmpc_fallbacks",
     "restarts",
     "soc_relaxed",
+    "batch_fallbacks",
 )
 
 
@@ -113,7 +117,7 @@ def run_quality(days: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     pairs = rises = same = same_rises = 0
     for d in days:
         for k in _SUMMED:
-            out[k] += int(d[k])
+            out[k] += int(d.get(k, 0))  # batch_fallbacks: 0 on days recorded before it
         out["worst_shortfall"] = max(out["worst_shortfall"], float(d["worst_shortfall"]))
         dt = float(d["dt"])
         for veh, pred, a, b, t, alpha, soc_ref in d["drives"]:

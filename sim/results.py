@@ -119,6 +119,8 @@ class Traversal:
     arrival_speed: float | None = None
     # the batch plan was solved without SOC_T >= SOC_ref (out of reach, or that solve failed)
     soc_relaxed: bool = False
+    # the batch plan's back end (fatrop) failed and IPOPT solved it (level0.batch_solver)
+    batch_fallback: bool = False
 
 
 @dataclass
@@ -298,6 +300,10 @@ def to_dict(result: RunResult) -> dict[str, Any]:
         # batch plans of the run solved without SOC_T >= SOC_ref (out of reach or failed)
         "soc_relaxed_traversals": sum(
             t.soc_relaxed for d in result.days for v in d.vehicles for t in v.traversals
+        ),
+        # batch plans solved on IPOPT after the chosen back end (fatrop) failed them
+        "batch_fallback_traversals": sum(
+            t.batch_fallback for d in result.days for v in d.vehicles for t in v.traversals
         ),
     }
     return d

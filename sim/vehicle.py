@@ -239,6 +239,7 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
         deadline_violated=bp.deadline_violated,
         soc_violated=bp.soc_violated,
         soc_relaxed=bp.soc_relaxed,
+        batch_fallback=bp.solver_fallback,
         fallbacks=fallbacks,
         restarts=restarts,
         trace_start=i0,

@@ -174,3 +174,28 @@ def test_fatrop_solves_the_same_batch_problem_as_ipopt(
     for flag in ("soc_violated", "soc_relaxed", "deadline_violated"):
         assert a[flag] == b[flag], flag
     np.testing.assert_allclose(b["states"][-1], a["states"][-1], atol=0.05)
+    assert not a["solver_fallback"] and not b["solver_fallback"]
+
+
+def test_a_problem_fatrop_fails_is_solved_on_ipopt_and_flagged(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """fatrop is made to fail every solve (its answer dropped); IPOPT then solves the same
+    problem from the same start: IPOPT's plan, bit for bit, flagged as a fallback."""
+    x, args = np.array([0.3, -0.2, 0.5, 0.0, 90.0]), (50.0, 8.0, 0.4, 40.0)
+    real = BatchOCP._call
+    kinds: list[str] = []
+
+    def fatrop_fails(self: BatchOCP, m: int, kind: str, *rest: object) -> np.ndarray | None:
+        kinds.append(kind)
+        out = real(self, m, kind, *rest)  # type: ignore[arg-type]
+        return None if kind == "fatrop" else out
+
+    ipopt = BatchOCP(Level0Settings(batch_solver="ipopt")).solve(x, *args)
+    monkeypatch.setattr(BatchOCP, "_call", fatrop_fails)
+    r = BatchOCP(Level0Settings(batch_solver="fatrop")).solve(x, *args)
+    assert kinds == ["fatrop", "ipopt"]  # with the SOC row: fatrop, then IPOPT
+    assert r["solver_fallback"] and not r["solver_failed"] and not r["soc_relaxed"]
+    assert r["time_continuous"] == ipopt["time_continuous"]
+    np.testing.assert_array_equal(r["states"], ipopt["states"])
+    assert not ipopt["solver_fallback"]
