@@ -99,6 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scheduler", help="an existing Dask scheduler (tcp://HOST:8786)")
     p.add_argument("--out", type=Path, default=Path("out/equivalence"))
     p.add_argument("--label", default="this tree", help="what A is, for the section")
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="JSON/TOML overrides for A on top of the reference's config (e.g. "
+        "level0.batch_solver); the config difference is then allowed",
+    )
+    p.add_argument("--section", default="equivalence", help="docs/benchmarks.md section")
     p.add_argument("--no-write", action="store_true", help="do not write docs/benchmarks.md")
     args = p.parse_args(argv)
     if args.record:
@@ -126,9 +133,14 @@ def main(argv: list[str] | None = None) -> int:
            *(["--days", str(spec["days"])] if spec.get("days") else []),
            *(["--scheduler", args.scheduler] if args.scheduler else
              ["--jobs", str(args.jobs)])]  # fmt: skip
-    if spec.get("config"):
+    overrides = dict(spec.get("config") or {})
+    if args.config:
+        from sim.config_file import read_config_file
+
+        overrides = _merged(overrides, read_config_file(args.config))
+    if overrides:
         cfg = args.out / "config.json"
-        cfg.write_text(json.dumps(spec["config"]))
+        cfg.write_text(json.dumps(overrides))
         run += ["--config", str(cfg)]
     if spec.get("conditioned"):
         run.append("--conditioned")
@@ -137,7 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     if done.returncode:
         return done.returncode
     span = (datetime.now(UTC) - t0).total_seconds()
-    allow = ["--allow-different", "grid"] if len(seeds) < len(spec["seeds"]) else []
+    allowed = [f for f, on in (("grid", len(seeds) < len(spec["seeds"])),
+                               ("config", bool(args.config))) if on]  # fmt: skip
+    allow = ["--allow-different", ",".join(allowed)] if allowed else []
     cmp = subprocess.run(
         [*hierctl, "study", "compare", str(args.out / "study" / "study.json"),
          str(args.reference), "--out", str(args.out / "compare"), *allow],
@@ -149,20 +163,32 @@ def main(argv: list[str] | None = None) -> int:
         return cmp.returncode
     res = json.loads((args.out / "compare" / "compare.json").read_text())
     if not args.no_write:
-        write_section("equivalence", _section(res, ref, args.label, seeds, span))
+        text = _section(res, ref, args.label, seeds, span, overrides if args.config else None)
+        write_section(args.section, text)
     return cmp.returncode
 
 
-def _section(res: dict, ref: dict, label: str, seeds: list[int], span_s: float) -> str:
+def _merged(base: dict, extra: dict) -> dict:
+    """``extra`` over ``base``, tables merged key by key."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _section(
+    res: dict, ref: dict, label: str, seeds: list[int], span_s: float, config: dict | None
+) -> str:
     from sim.equivalence import summary_lines
 
     spec = ref["spec"]
+    with_config = "" if config is None else f" with config `{json.dumps(config)}`"
     lines = [
-        "## Equivalence with the reference study (bench/bench_equivalence.py)",
+        f"## Equivalence with the reference study: {label} (bench/bench_equivalence.py)",
         "",
         machine_line(),
         "",
-        f"A = {label} (commit `{_git('rev-parse', '--short', 'HEAD')}`, {_cpu()}, "
+        f"A = {label}{with_config} (commit `{_git('rev-parse', '--short', 'HEAD')}`, {_cpu()}, "
         f"{_kernel_env()}), re-running the reference's study on seeds "
         f"{_seeds_text(seeds)} × P_E {spec['p_e']} × {spec['replan']} ({spec['preset']}, "
         f"{spec.get('days')} days) in {span_s / 60:.0f} min; B = the reference "

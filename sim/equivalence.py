@@ -269,6 +269,8 @@ def summary_lines(res: Mapping[str, Any], name_a: str = "A", name_b: str = "B") 
         verdict = {True: "equivalent", False: "NOT equivalent", None: "undecided"}[s["equivalent"]]
         if s["different"]:
             verdict += ", differs"
+        if not s["applicable"]:
+            verdict = "n/a (runs too short)"
         lines.append(
             f"{s['label'][:42]:<42} {_fmt(s['mean']):>9} {ci:>21} ±{_fmt(s['margin']):>6} "
             f"{_fmt(s['p_tost'], 2):>8} {_fmt(s['detectable'], 2):>8}  {verdict}"

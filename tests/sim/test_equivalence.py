@@ -8,7 +8,7 @@ import math
 import pytest
 from scipy import stats as sps
 
-from sim.equivalence import METRIC_NAMES, compare, pair_rows, paired_interval
+from sim.equivalence import METRIC_NAMES, compare, pair_rows, paired_interval, summary_lines
 
 DAYS = 20
 
@@ -106,6 +106,9 @@ def test_a_metric_without_values_is_not_counted_as_zero() -> None:
               "served_per_day": [10, 10], "planned_per_day": [12, 12]} for r in b]  # fmt: skip
     res = compare(short, short)
     assert not res["metrics"]["out_of_charge_14"]["applicable"] and res["equivalent"]
+    line = next(x for x in summary_lines(res) if x.startswith("worlds out of charge"))
+    assert line.endswith("n/a (runs too short)")
+    assert summary_lines(res)[-1] == "verdict: EQUIVALENT on every metric"
 
 
 def test_margins_are_checked_and_override_the_defaults() -> None:
