@@ -85,11 +85,17 @@ def _load(source: str, which: str, url: str | None) -> Any:
 
 
 def compare(
-    a: Annotated[str, typer.Argument(help="Study A: a stored study id, study.json(.gz) or .csv.")],
-    b: Annotated[str, typer.Argument(help="Study B, the same kinds.")],
+    a: Annotated[
+        str,
+        typer.Argument(metavar="A", help="Study A: a stored study id, study.json(.gz) or .csv."),
+    ],
+    b: Annotated[str, typer.Argument(metavar="B", help="Study B, the same kinds.")],
     margin: Annotated[
         list[str] | None,
-        typer.Option(help="METRIC=VALUE: a margin other than the default (repeatable)."),
+        typer.Option(
+            help="METRIC=VALUE: a margin other than the default (repeatable; the metrics and "
+            "their defaults: docs/equivalence.md)."
+        ),
     ] = None,
     allow_different: Annotated[
         str,
