@@ -1,7 +1,8 @@
 """Test tiers, one home: every test gets the marker of where it lives (tests mirror the
 package layout), so no test file declares its own and none can be left out.
 
-- ``unit``: ``tests/planners``, ``tests/controllers`` (Level 1 and Level 0 alone);
+- ``unit``: ``tests/planners``, ``tests/controllers`` (Level 1 and Level 0 alone), and
+  ``tests/test_architecture_doc.py`` (docs/architecture.md against the modules: file reads);
 - ``engine``: ``tests/sim`` (world, plant, SimPy engine, findings, figures);
 - ``service``: ``tests/app`` (CLI, store, migrations, API, Dask runs on real servers);
 - ``browser``: the dashboard's Playwright tests (``tests/app/test_dashboard*.py``);
@@ -18,6 +19,8 @@ import pytest
 
 _TESTS = Path(__file__).resolve().parent
 _BY_DIRECTORY = {"planners": "unit", "controllers": "unit", "sim": "engine", "app": "service"}
+# the test modules directly under tests/, each by what it costs
+_TOP_LEVEL = {"test_packaging.py": "packaging", "test_architecture_doc.py": "unit"}
 
 
 def tier(path: Path) -> str:
@@ -26,7 +29,9 @@ def tier(path: Path) -> str:
     if rel.parts[0] == "app" and rel.name.startswith("test_dashboard"):
         return "browser"
     if len(rel.parts) == 1:
-        return "packaging"
+        if rel.name not in _TOP_LEVEL:
+            raise KeyError(f"tests/{rel.name}: give it a tier in _TOP_LEVEL (tests/conftest.py)")
+        return _TOP_LEVEL[rel.name]
     return _BY_DIRECTORY[rel.parts[0]]
 
 
