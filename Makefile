@@ -1,7 +1,10 @@
 PY ?= python3.11
 VENV ?= .venv
 
-.PHONY: venv dev test lint lock bench
+# present only in the dev venv (requirements-dev.lock): what test, fast and lint need
+DEV := $(VENV)/bin/pytest
+
+.PHONY: venv dev test fast lint lock bench
 
 venv:
 	$(PY) -m venv $(VENV)
@@ -13,10 +16,20 @@ dev:
 	$(VENV)/bin/pip install -q -r requirements-dev.lock
 	$(VENV)/bin/pip install -q --no-deps -e .
 
-test: dev
+# The dev venv where there is none. An existing one is used as it is: `make dev` rebuilds
+# it (after requirements-dev.lock changed), test, fast and lint never do.
+$(DEV):
+	$(MAKE) dev
+
+# Every tier (the README's test command; its PostgreSQL cases skip without a server)
+test: | $(DEV)
 	$(VENV)/bin/python -m pytest -q
 
-lint:
+# The fast loop: Level 1 and Level 0 alone and the engine (the tiers of tests/conftest.py)
+fast: | $(DEV)
+	$(VENV)/bin/python -m pytest -q -m "unit or engine"
+
+lint: | $(DEV)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy  # strict on planners/ and controllers/ ([tool.mypy] in pyproject.toml)
