@@ -32,7 +32,7 @@ fast: | $(DEV)
 lint: | $(DEV)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy  # strict on planners/ and controllers/ ([tool.mypy] in pyproject.toml)
+	$(VENV)/bin/mypy  # strict on app/, sim/, planners/, controllers/ ([tool.mypy] in pyproject.toml)
 
 # Regenerate the pinned lock files from pyproject.toml.
 lock:

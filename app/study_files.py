@@ -12,6 +12,7 @@ import csv
 import gzip
 import io
 import json
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,7 +103,7 @@ def _from_json(data: Any, name: str) -> tuple[dict[str, Any], list[dict[str, Any
         if not isinstance(r, dict) or not {"seed", "p_e", "replan", "status"} <= r.keys():
             raise StudySourceError(f"{name}: runs[{i}] is not a study row")
         r.setdefault("population", "all")
-    spec = data.get("spec") if isinstance(data.get("spec"), dict) else {}
+    spec = data["spec"] if isinstance(data.get("spec"), dict) else {}
     meta = {k: data[k] for k in ("commit", "machine", "recorded_at", "study") if k in data}
     return spec, rows, meta
 
@@ -146,12 +147,16 @@ def load_stored(study_id: int, url: str) -> StudySource:
         engine.dispose()
 
 
-def differing_fields(a: StudySource, b: StudySource, ignore: set[str] = frozenset()) -> list[str]:
+def differing_fields(
+    a: StudySource, b: StudySource, ignore: AbstractSet[str] = frozenset()
+) -> list[str]:
     """Which of :data:`COMPARED_FIELDS` differ between the two studies, each as
     'field: A … against B …'; a field neither records is not compared. ``ignore``: grid
     fields (p_e, seeds, replan) fixed by a filter on both sides."""
     out = []
     for f in COMPARED_FIELDS:
+        va: Any
+        vb: Any
         if f == "days":
             va, vb = a.days(), b.days()
         elif f == "grid":

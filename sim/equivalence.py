@@ -204,9 +204,9 @@ def compare(
     unknown = set(margins) - set(METRIC_NAMES)
     if unknown:
         raise ValueError(f"unknown metric {sorted(unknown)[0]!r}; known: {', '.join(METRIC_NAMES)}")
-    for name, m in margins.items():
-        if not (m > 0 and math.isfinite(m)):
-            raise ValueError(f"margin of {name} must be a positive number, not {m!r}")
+    for name, given in margins.items():
+        if not (given > 0 and math.isfinite(given)):
+            raise ValueError(f"margin of {name} must be a positive number, not {given!r}")
     matched = pair_rows(a, b, key)
     pairs = matched["pairs"]
     metrics: dict[str, Any] = {}
