@@ -173,12 +173,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path, help="the --out directory of hierctl study")
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--note", default="", help="a paragraph on what was run (commit, machine)")
     args = ap.parse_args(argv)
     path = args.out / "study.json"
     if not path.is_file():
         ap.error(f"{path}: no study.json (run hierctl study --out {args.out} first)")
     record = json.loads(path.read_text())
     text = report(record)
+    if args.note:  # after the machine line: what code and circumstances the figures are of
+        head, sep, rest = text.partition("\n\n`")
+        machine, _, intro = head.rpartition("\n\n")
+        text = f"{machine}\n\n{intro}\n\n{args.note}{sep}{rest}" if sep else text
     print(text)
     if not args.no_write:
         write_section("paper", text)
