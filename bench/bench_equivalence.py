@@ -145,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     if spec.get("conditioned"):
         run.append("--conditioned")
     t0 = datetime.now(UTC)
+    commit = _git("rev-parse", "--short", "HEAD")  # of the code the study runs
     done = subprocess.run(run, cwd=ROOT)
     if done.returncode:
         return done.returncode
@@ -163,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmp.returncode
     res = json.loads((args.out / "compare" / "compare.json").read_text())
     if not args.no_write:
-        text = _section(res, ref, args.label, seeds, span, overrides if args.config else None)
+        config = overrides if args.config else None
+        text = _section(res, ref, args.label, commit, seeds, span, config)
         write_section(args.section, text)
     return cmp.returncode
 
@@ -177,21 +179,28 @@ def _merged(base: dict, extra: dict) -> dict:
 
 
 def _section(
-    res: dict, ref: dict, label: str, seeds: list[int], span_s: float, config: dict | None
+    res: dict,
+    ref: dict,
+    label: str,
+    commit: str,
+    seeds: list[int],
+    span_s: float,
+    config: dict | None,
 ) -> str:
     from sim.equivalence import summary_lines
 
     spec = ref["spec"]
+    days = spec.get("days") or "the preset's"
     with_config = "" if config is None else f" with config `{json.dumps(config)}`"
     lines = [
         f"## Equivalence with the reference study: {label} (bench/bench_equivalence.py)",
         "",
         machine_line(),
         "",
-        f"A = {label}{with_config} (commit `{_git('rev-parse', '--short', 'HEAD')}`, {_cpu()}, "
+        f"A = {label}{with_config} (commit `{commit}`, {_cpu()}, "
         f"{_kernel_env()}), re-running the reference's study on seeds "
         f"{_seeds_text(seeds)} × P_E {spec['p_e']} × {spec['replan']} ({spec['preset']}, "
-        f"{spec.get('days')} days) in {span_s / 60:.0f} min; B = the reference "
+        f"{days} days) in {span_s / 60:.0f} min; B = the reference "
         f"(`tests/data/reference_study.json.gz`: commit `{ref['commit'][:12]}`, "
         f"{ref['machine']}, recorded {ref['recorded_at']}). Paired by world, TOST at the "
         "default margins (docs/equivalence.md).",
