@@ -12,7 +12,7 @@ import hashlib
 import json
 from typing import Any
 
-from pydantic import TypeAdapter, ValidationError
+from pydantic import ValidationError
 from sqlalchemy import case, func, insert, literal, select, true
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
@@ -32,11 +32,9 @@ from app.lifecycle import ACTIVE, RunStatus, transition
 from app.run_limits import check_run
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings
-from controllers.settings import Level0Settings
-from planners.settings import Level1Settings
 from sim.config import RunConfig, validation_message
 from sim.presets import preset as load_preset
-from sim.world import WorldConfig, generate_world
+from sim.world import generate_world
 
 _TOP_LEVEL = ("seed", "days", "p_e", "replan")
 
@@ -97,35 +95,10 @@ def run_out(run: RunRow, outcome: tuple[int, float | None] | None = None) -> Run
     )
 
 
-def _strict(cfg: RunConfig, changes: dict[str, Any]) -> None:
-    """``changes`` validated field by field as JSON in strict mode: ``true`` is no count and
-    ``null`` no table (the engine's lax validation, for files and code, reads them as 1 and
-    as unset). Field by field because RunConfig's before-validator would make it Python mode,
-    where a JSON array is no tuple. Raises ValidationError located at the field."""
-    parts: dict[str, tuple[Any, Any]] = {
-        "world": (WorldConfig, lambda v: {**cfg.world.model_dump(mode="json"), **v}),
-        "level0": (Level0Settings, None),
-        "level1": (Level1Settings, None),
-    }
-    for key, value in changes.items():
-        field = RunConfig.model_fields.get(key)
-        if field is None or (key == "focus_edge" and value is None):
-            continue  # unknown: the lax validation names it; a None focus_edge means unset
-        model, merge = parts.get(key, (field.annotation, None))
-        if merge is not None and isinstance(value, dict):
-            value = merge(value)
-        try:
-            TypeAdapter(model).validate_json(json.dumps(value), strict=True)
-        except ValidationError as e:
-            err = e.errors()[0]
-            loc = ".".join(str(p) for p in (key, *err["loc"]))
-            raise ValueError(f"{loc}: {err['msg']}") from None
-
-
 def apply_overrides(cfg: RunConfig, changes: dict[str, Any], prefix: str) -> RunConfig:
     """``cfg`` with ``changes``; an invalid value is a 422 naming ``prefix`` + the field."""
     try:
-        _strict(cfg, changes)
+        cfg.check_overrides_strict(changes)
         return cfg.with_overrides(**changes)
     except ValidationError as e:
         msg = validation_message(e)

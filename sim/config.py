@@ -8,6 +8,7 @@ values are errors naming the field.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, Self
@@ -16,6 +17,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    TypeAdapter,
     ValidationError,
     ValidationInfo,
     field_validator,
@@ -118,6 +120,33 @@ class RunConfig(BaseModel):
             data["world"] = {**data["world"], **world}
         data.update(changes)
         return RunConfig.model_validate(data)
+
+    def check_overrides_strict(self, changes: Mapping[str, Any]) -> None:
+        """``changes`` (as :meth:`with_overrides` takes them) validated field by field as JSON
+        in strict mode, for the service's input: ``true`` is no count and ``null`` no table
+        (the lax validation, for files and code, reads them as 1 and as unset). Field by field
+        because RunConfig's before-validator would make it Python mode, where a JSON array is
+        no tuple. Raises ValueError 'field.path: reason'; unknown fields are left to
+        :meth:`with_overrides`, which names them."""
+        world = self.world.model_dump(mode="json")
+        parts: dict[str, tuple[Any, Any]] = {
+            "world": (WorldConfig, lambda v: {**world, **v}),
+            "level0": (Level0Settings, None),
+            "level1": (Level1Settings, None),
+        }
+        for key, value in changes.items():
+            field = RunConfig.model_fields.get(key)
+            if field is None or (key == "focus_edge" and value is None):
+                continue  # unknown: the lax validation names it; a None focus_edge: unset
+            model, merge = parts.get(key, (field.annotation, None))
+            if merge is not None and isinstance(value, dict):
+                value = merge(value)
+            try:
+                TypeAdapter(model).validate_json(json.dumps(value), strict=True)
+            except ValidationError as e:
+                err = e.errors()[0]
+                loc = ".".join(str(p) for p in (key, *err["loc"]))
+                raise ValueError(f"{loc}: {err['msg']}") from None
 
     @classmethod
     def from_file(cls, path: str | Path, base: RunConfig | None = None) -> RunConfig:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,13 +58,24 @@ class EdgeExperimentConfig:
         # an edge that cannot be driven within the step cap cannot be arrived at; its batch
         # plan alone would need ceil(T/dt) steps (memory error for a huge length)
         st = self.settings
-        t_min, cap = analytic_min_time(self.length, self.v_max, st.a_max), st.max_steps * st.dt
+        t_min, cap = self.analytic_min_time, st.max_steps * st.dt
         if t_min > cap:
             raise EdgeConfigError(
                 "reach",
                 f"{self.length:g} m at V_max {self.v_max:g} m/s take at least {t_min:.4g} s, "
                 f"beyond the {cap:g} s step cap of a traversal",
             )
+
+    @classmethod
+    def with_level0(cls, level0: Mapping[str, Any], **fields: Any) -> EdgeExperimentConfig:
+        """The experiment with Level 0 settings from plain fields (validated here: the CLI
+        builds it without knowing the controller's settings class)."""
+        return cls(settings=Level0Settings(**level0), **fields)
+
+    @property
+    def analytic_min_time(self) -> float:
+        """Straight-line bang-bang minimum time of the edge from rest to rest."""
+        return analytic_min_time(self.length, self.v_max, self.settings.a_max)
 
 
 class EdgeConfigError(ValueError):

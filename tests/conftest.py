@@ -20,7 +20,11 @@ import pytest
 _TESTS = Path(__file__).resolve().parent
 _BY_DIRECTORY = {"planners": "unit", "controllers": "unit", "sim": "engine", "app": "service"}
 # the test modules directly under tests/, each by what it costs
-_TOP_LEVEL = {"test_packaging.py": "packaging", "test_architecture_doc.py": "unit"}
+_TOP_LEVEL = {
+    "test_packaging.py": "packaging",
+    "test_architecture_doc.py": "unit",
+    "test_layering.py": "unit",
+}
 
 
 def tier(path: Path) -> str:

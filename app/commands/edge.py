@@ -10,8 +10,6 @@ import typer
 from pydantic import ValidationError
 
 from app.commands.checks import bad, output_file
-from controllers.batch import analytic_min_time
-from controllers.settings import Level0Settings
 from sim.edge_experiment import EdgeConfigError, EdgeExperimentConfig, run_edge_experiment
 
 
@@ -64,9 +62,9 @@ def edge(
 ) -> None:
     """Drive one edge repeatedly on the true plant and print a table per iteration."""
     try:
-        settings = Level0Settings(horizon=horizon, backend=backend, qp_solver=qp_solver)
         hi = alpha if alpha_high is None else alpha_high
-        cfg = EdgeExperimentConfig(
+        cfg = EdgeExperimentConfig.with_level0(
+            {"horizon": horizon, "backend": backend, "qp_solver": qp_solver},
             length=length,
             heading=heading,
             v_max=v_max,
@@ -76,7 +74,6 @@ def edge(
             soc_ref=soc_ref,
             time_budget=deadline,
             seed=seed,
-            settings=settings,
         )
     except ValidationError as e:
         err = e.errors()[0]
@@ -87,7 +84,7 @@ def edge(
         raise bad(_option(e.field), e.reason) from None
     if json_path is not None:
         output_file(json_path, "--json")  # before driving: a bad path must not cost the run
-    t_min = analytic_min_time(length, v_max, settings.a_max)
+    t_min = cfg.analytic_min_time
     typer.echo(
         f"edge {length:g} m, V_max {v_max:g} m/s, heading {heading:g} rad; "
         f"analytic bang-bang minimum {t_min:.2f} s"
