@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
-from enum import StrEnum
 from typing import Any
 
 from sqlalchemy import delete, select, update
@@ -23,16 +22,7 @@ from sqlalchemy.orm import Session
 from app.db.models import EventRow, RunRow, utcnow
 from app.db.session import rowcount
 from app.errors import Conflict, NotFound
-
-
-class RunStatus(StrEnum):
-    QUEUED = "queued"
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-    CANCELLED = "cancelled"
-    INTERRUPTED = "interrupted"
-
+from app.status import RunStatus
 
 Q, R, S, F, C, I = RunStatus  # noqa: E741 (the table below reads as a table)
 ACTIVE = frozenset({Q, R})

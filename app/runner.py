@@ -34,7 +34,8 @@ from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory, rowcount
 from app.errors import public_reason
 from app.history import day_bounds, level0_history, restore_history, start_bounds
-from app.lifecycle import RunStatus, lease_expired, transition
+from app.lifecycle import lease_expired, transition
+from app.status import RunStatus
 from sim.config import RunConfig
 from sim.engine import Engine
 from sim.quality import day_quality_of

@@ -28,10 +28,11 @@ from app.db.models import (
     WorldRow,
 )
 from app.errors import Conflict, InvalidInput, NotFound, public_reason
-from app.lifecycle import ACTIVE, RunStatus, transition
+from app.lifecycle import ACTIVE, transition
 from app.run_limits import check_run
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings
+from app.status import RunStatus
 from sim.config import RunConfig, validation_message
 from sim.presets import preset as load_preset
 from sim.world import generate_world

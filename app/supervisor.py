@@ -14,8 +14,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
-from app.lifecycle import ACTIVE, RunStatus, lease_expired, transition
+from app.lifecycle import ACTIVE, lease_expired, transition
 from app.runner import execute_run
+from app.status import RunStatus
 
 if TYPE_CHECKING:
     from app.settings import Settings

@@ -15,6 +15,7 @@ from sqlalchemy import (
     JSON,
     BigInteger,
     Boolean,
+    CheckConstraint,
     DateTime,
     Float,
     ForeignKey,
@@ -29,7 +30,8 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-ACTIVE_STATUSES = ("queued", "running")
+from app.status import status_check_sql
+
 DB_INT_MAX = 2**63 - 1  # the largest INTEGER SQLite (and BIGINT) holds: ids, seeds, days
 
 
@@ -110,7 +112,11 @@ class RunRow(Base):
 
     __tablename__ = "runs"
     # AUTOINCREMENT: a deleted run's id is never handed out again (migration 0003)
-    __table_args__ = (Index("ix_runs_status", "status"), {"sqlite_autoincrement": True})
+    __table_args__ = (
+        Index("ix_runs_status", "status"),
+        CheckConstraint(status_check_sql(), name="ck_runs_status"),  # migration 0008
+        {"sqlite_autoincrement": True},
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     world_id: Mapped[int] = mapped_column(ForeignKey("worlds.id"))

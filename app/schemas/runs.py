@@ -9,6 +9,7 @@ from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, PlainSerialize
 
 from app.db.models import DB_INT_MAX
 from app.schemas.types import Count
+from app.status import RunStatus
 
 
 def _iso_utc(t: datetime) -> str:
@@ -26,8 +27,6 @@ UTCTimestamp = Annotated[
     # time-zone aware on the wire: always with its offset, which the pattern says
     WithJsonSchema({"type": "string", "format": "date-time", "pattern": r"(Z|[+-]\d{2}:\d{2})$"}),
 ]
-
-RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
 
 class RunCreate(BaseModel):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 from datetime import timedelta
 
@@ -12,10 +13,11 @@ from app.db.migrate import upgrade
 from app.db.models import EventRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
 from app.errors import Conflict, NotFound
-from app.lifecycle import TRANSITIONS, RunStatus, request_cancel, transition
+from app.lifecycle import TRANSITIONS, request_cancel, transition
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings
+from app.status import RunStatus
 
 
 @pytest.fixture
@@ -125,3 +127,24 @@ def test_racing_actors_one_wins(factory, action) -> None:
     for t in threads:
         t.join()
     assert sorted(wins) == [False] * 7 + [True]
+
+
+def test_the_database_refuses_a_status_that_is_not_declared(factory) -> None:
+    from sqlalchemy.exc import IntegrityError
+
+    run_id = _new_run(factory)
+    with pytest.raises(IntegrityError), factory.begin() as s:
+        s.execute(update(RunRow).where(RunRow.id == run_id).values(status="paused"))
+    assert _status(factory, run_id) == "queued"  # nothing stored was lost
+
+
+def test_docs_name_every_status_and_every_transition_as_declared() -> None:
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "service.md").read_text()
+    listed = doc.split("Statuses: ", 1)[1].split("(stopped)", 1)[0]
+    assert [s.value for s in RunStatus] == re.findall(r"`(\w+)`", listed)
+    for action, t in TRANSITIONS.items():
+        sources = ", ".join(f"`{s.value}`" for s in RunStatus if s in t.sources)
+        target = "(deleted)" if t.target is None else f"`{t.target.value}`"
+        assert f"| `{action}` | {sources} | {target} | {t.by} |" in doc, action
