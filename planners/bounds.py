@@ -28,10 +28,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from planners.settings import check_confidence
+
 
 def _check(p_e: float) -> None:
-    if not (0.0 < p_e < 1.0):
-        raise ValueError(f"p_e: confidence must be in (0, 1), got {p_e}")
+    try:
+        check_confidence(p_e)
+    except ValueError as e:
+        raise ValueError(f"p_e: {e}") from None
 
 
 def pe_bounds_from_stats(

@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, WithJsonSchema
+
+
+def check_confidence(p_e: float) -> float:
+    """The rule of P_E, eq. (pe)'s confidence, in its one home: strictly between 0 and 1
+    (at 0 the bounds are the samples' range, at 1 they are infinite)."""
+    if not (math.isfinite(p_e) and 0.0 < p_e < 1.0):
+        raise ValueError(f"P_E must lie strictly between 0 and 1, got {p_e:g}")
+    return p_e
+
+
+# P_E as a field type: the config, the API's run and study schemas and Level 1 take it from
+# here; its JSON Schema says the same range
+Confidence = Annotated[
+    float,
+    AfterValidator(check_confidence),
+    WithJsonSchema({"type": "number", "exclusiveMinimum": 0, "exclusiveMaximum": 1}),
+]
 
 
 class Level1Settings(BaseModel):
@@ -12,10 +30,8 @@ class Level1Settings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    p_e: float = Field(
+    p_e: Confidence = Field(
         0.95,
-        gt=0.0,
-        lt=1.0,
         description="Confidence P_E of eq. (pe); the paper's learning rate (0.95 or 0.5).",
     )
     directed: bool = Field(

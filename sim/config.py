@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from controllers.settings import Level0Settings
-from planners.settings import Level1Settings
+from planners.settings import Confidence, Level1Settings
 from sim.config_file import read_config_file
 from sim.world import WorldConfig
 
@@ -39,9 +39,7 @@ class RunConfig(BaseModel):
 
     world: WorldConfig = Field(default_factory=WorldConfig, description="The example world.")
     days: int = Field(20, ge=1, le=1000, description="Days (iterations) to simulate.")
-    p_e: float = Field(
-        0.95, gt=0.0, lt=1.0, description="Confidence P_E of eq. (pe), the learning rate."
-    )
+    p_e: Confidence = Field(0.95, description="Confidence P_E of eq. (pe), the learning rate.")
     seed: int = Field(0, ge=0, description="Seed of the world and of the daily α draws.")
     replan: ReplanMode = Field(
         "never",

@@ -10,6 +10,7 @@ from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, PlainSerialize
 from app.db.models import DB_INT_MAX
 from app.schemas.types import Count
 from app.status import RunStatus
+from planners.settings import Confidence
 
 
 def _iso_utc(t: datetime) -> str:
@@ -49,7 +50,7 @@ class RunCreate(BaseModel):
         None, ge=0, le=DB_INT_MAX, description="Seed of the world and the daily α."
     )
     days: Count | None = Field(None, ge=1, description="Days to simulate (capped by the server).")
-    p_e: float | None = Field(None, gt=0, lt=1, description="Confidence P_E of eq. (pe).")
+    p_e: Confidence | None = Field(None, description="Confidence P_E of eq. (pe).")
     replan: Literal["never", "on_divergence"] | None = Field(None, description="Re-plan mode.")
     continue_from: Count | None = Field(
         None,

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from app.db.models import DB_INT_MAX
 from app.schemas.runs import UTCTimestamp
 from app.seeds import parse_seeds
+from planners.settings import check_confidence
 
 ReplanMode = Literal["never", "on_divergence"]
 REPLAN_ORDER = ("never", "on_divergence")
@@ -65,8 +66,8 @@ class StudyCreate(BaseModel):
     def _p_e(cls, value: list[float]) -> list[float]:
         if not value:
             raise ValueError("give at least one P_E")
-        if any(not 0 < p < 1 for p in value):
-            raise ValueError("every P_E must lie strictly between 0 and 1")
+        for p in value:
+            check_confidence(p)  # one message for the whole list, located at p_e
         return sorted(set(value))
 
     @field_validator("replan")
