@@ -120,6 +120,20 @@ def test_a_task_of_an_older_queueing_does_nothing(db) -> None:
     assert _run(factory, run_id).status == "queued"
 
 
+def _steal_after_day_one(factory, run_id: int) -> int:
+    """Once the run's first day is stored, hand its lease to another claim; the days stored
+    by then."""
+    t0 = time.monotonic()
+    while _run(factory, run_id).days_done < 1:
+        assert time.monotonic() - t0 < 120
+        time.sleep(0.05)
+    with factory.begin() as s:
+        s.execute(update(RunRow).where(RunRow.id == run_id).values(claim="thief"))
+        return int(
+            s.scalar(select(func.count()).select_from(DayRow).where(DayRow.run_id == run_id))
+        )
+
+
 def test_a_task_whose_lease_is_taken_stops_without_writing(db) -> None:
     """The lease passed to another task (this worker was taken for lost): the old task's
     next write finds another claim and stops; it never writes a day for the new holder."""
@@ -128,16 +142,10 @@ def test_a_task_whose_lease_is_taken_stops_without_writing(db) -> None:
     result: list[str] = []
     task = threading.Thread(target=lambda: result.append(execute_run(run_id, url, 0, 0)))
     task.start()
-    t0 = time.monotonic()
-    while _run(factory, run_id).days_done < 1:
-        assert time.monotonic() - t0 < 120
-        time.sleep(0.05)
-    with factory.begin() as s:
-        s.execute(update(RunRow).where(RunRow.id == run_id).values(claim="thief"))
-        n_days = s.scalar(select(func.count()).select_from(DayRow).where(DayRow.run_id == run_id))
+    n_days = _steal_after_day_one(factory, run_id)
     task.join(timeout=120)
     assert result == ["stopped"]
-    assert len(_days(factory, run_id)) <= n_days + 0  # nothing after the theft
+    assert len(_days(factory, run_id)) <= n_days  # nothing after the theft
     assert _run(factory, run_id).claim == "thief"
 
 
@@ -155,12 +163,7 @@ def test_a_paused_task_whose_lease_is_taken_stops_at_once(db, tmp_path, monkeypa
     )
     task.start()
     try:
-        t0 = time.monotonic()
-        while _run(factory, run_id).days_done < 1:
-            assert time.monotonic() - t0 < 120
-            time.sleep(0.05)
-        with factory.begin() as s:
-            s.execute(update(RunRow).where(RunRow.id == run_id).values(claim="thief"))
+        _steal_after_day_one(factory, run_id)
         task.join(timeout=30)
         assert result == ["stopped"]
         assert _days(factory, run_id) == [1] and _run(factory, run_id).claim == "thief"
