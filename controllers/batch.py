@@ -266,10 +266,13 @@ class BatchOCP:
         soc_violated = self.soc_out_of_reach(x0, length, alpha_hat, soc_ref)
         soc_relaxed = fallback = False
         sol, solved_by = None, "ipopt"
+        laid: dict[str, tuple[np.ndarray, ...]] = {}  # each back end's layout, built once
         for soc_param in (_SOC_OFF,) if soc_violated else (soc_ref, _SOC_OFF):
             p = np.concatenate([x0, [length, alpha_hat, soc_param]])
             for kind in self._backends():
-                out = self._call(m, kind, p, (t_g, xs_g, us_g), cons)
+                if kind not in laid:
+                    laid[kind] = self._layout(m, kind, (t_g, xs_g, us_g), cons)
+                out = self._call(m, kind, p, laid[kind])
                 if out is not None:
                     sol, solved_by = out, kind
                     soc_relaxed = soc_param == _SOC_OFF
@@ -315,15 +318,10 @@ class BatchOCP:
             "intervals": m,
         }
 
-    def _call(
-        self,
-        m: int,
-        kind: str,
-        p: np.ndarray,
-        guess: tuple[float, np.ndarray, np.ndarray],
-        cons: Constraints,
-    ) -> np.ndarray | None:
-        """One solve on back end ``kind`` from the guess; its solution, None if it failed."""
+    def _layout(
+        self, m: int, kind: str, guess: tuple[float, np.ndarray, np.ndarray], cons: Constraints
+    ) -> tuple[np.ndarray, ...]:
+        """Back end ``kind``'s start and bounds: (x_init, lbx, ubx, lbg, ubg)."""
         xlo, xhi = cons.state_bounds()
         ulo, uhi = cons.input_bounds()
         lbx = self._pack(m, 1e-3, np.tile(xlo, (m + 1, 1)), np.tile(ulo, (m, 1)), kind)
@@ -331,7 +329,13 @@ class BatchOCP:
         ng = self._rows(m, kind)
         lbg, ubg = np.zeros(ng), np.zeros(ng)
         ubg[-1] = np.inf
-        x_init = self._pack(m, *guess, kind)
+        return self._pack(m, *guess, kind), lbx, ubx, lbg, ubg
+
+    def _call(
+        self, m: int, kind: str, p: np.ndarray, laid: tuple[np.ndarray, ...]
+    ) -> np.ndarray | None:
+        """One solve on back end ``kind`` from its layout; its solution, None if it failed."""
+        x_init, lbx, ubx, lbg, ubg = laid
         solver = self._solver(m, kind)
         if kind == "fatrop":  # IPOPT reports a Ctrl-C in its stats, fatrop not
             out = call_keeping_ctrl_c(solver, x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
