@@ -8,6 +8,7 @@ workers that stop at once when it leaves.
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import threading
@@ -23,12 +24,18 @@ R = TypeVar("R")
 
 
 def kill_embedded_workers(client: Client) -> None:
-    """SIGKILL the worker processes of an embedded cluster so closing it does not wait.
+    """SIGKILL the worker processes of an embedded cluster so closing it does not wait (the
+    command's Ctrl-C: it exits next).
 
     A nanny asks its worker to finish the task in flight and kills it only 4 s later (with a
     warning); a run takes minutes. ``close_gracefully`` first, or the nanny would restart the
     killed worker. An external cluster's workers are not ours: its runs are cancelled only.
     """
+    # the comms to the killed workers close under this process's scheduler and client, which
+    # distributed logs with their tracebacks (batched, comm, core): an expected end on Ctrl-C
+    # (callers exit next), so only errors of distributed's own are shown from here on
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.ERROR)
     local = getattr(client, "cluster", None)
     for nanny in list(getattr(local, "workers", {}).values()):
         pid = getattr(nanny, "pid", None)
