@@ -55,8 +55,9 @@ def _driven(tr: TraceRow, data: bytes) -> Iterator[DrivenTraversal]:
         inputs = np.column_stack([cols["a"][idx[:-1]], cols["delta"][idx[:-1]]])
         stranded = not t["arrived"] and float(cols["soc"][idx[-1]]) <= 0.0
         yield DrivenTraversal(
-            tr.vehicle, int(t["from_node"]), int(t["to_node"]), states, inputs, stranded
-        )
+            tr.vehicle, int(t["from_node"]), int(t["to_node"]), states, inputs, stranded,
+            t.get("soc_ref"),
+        )  # fmt: skip
 
 
 def day_bounds(engine: Engine, day: int) -> list[tuple[int, int, EdgeDayBounds]]:

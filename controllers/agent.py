@@ -36,11 +36,15 @@ class Level0Agent:
         v_max: float,
         time_budget: float | None = None,
         origin: tuple[float, float] | None = None,
+        departure: bool = True,
     ) -> BatchPlan:
-        """Departure on ``edge``: α̂ from SA0, then the batch plan of DM0."""
+        """Departure on ``edge`` (or, ``departure`` False, a re-plan of the edge begun): α̂
+        from SA0, then the batch plan of DM0."""
         self._edge = edge
         alpha = self.sa0.alpha_hat(edge)
-        return self.dm0.begin_edge(edge, start, goal, soc_ref, time_budget, v_max, alpha, origin)
+        return self.dm0.begin_edge(
+            edge, start, goal, soc_ref, time_budget, v_max, alpha, origin, departure
+        )
 
     def step(self, state: np.ndarray) -> tuple[np.ndarray, Plan0]:
         return self.dm0.step(state)

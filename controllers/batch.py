@@ -299,7 +299,7 @@ class BatchOCP:
         # resampling onto the dt grid moves its arrival (≤ α̂ × ~7 mm measured): a free solve
         # that happens to meet SOC_ref is not a violation, a grid round-off neither
         soc_violated = not solver_failed and (
-            states[-1, SOC] < soc_ref - alpha_hat * _RESAMPLE_PATH_TOL
+            states[-1, SOC] < soc_ref - self.soc_tolerance(alpha_hat)
         )
         deadline_violated = time_budget is not None and t_star > time_budget + 1e-9
         return {
@@ -317,6 +317,12 @@ class BatchOCP:
             "solve_ms": solve_ms,
             "intervals": m,
         }
+
+    @staticmethod
+    def soc_tolerance(alpha_hat: float) -> float:
+        """How far below SOC_ref a plan on the dt grid still meets it: what resampling moves
+        the arrival (α̂ × a path of 2 cm)."""
+        return alpha_hat * _RESAMPLE_PATH_TOL
 
     def _layout(
         self, m: int, kind: str, guess: tuple[float, np.ndarray, np.ndarray], cons: Constraints

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Hashable, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from controllers.batch import BatchOCP
 from controllers.dynamics import NU, NX, SOC, V
 from controllers.frame import EdgeFrame
 from controllers.lmpc import LMPC
+from controllers.plan_cache import BatchPlanCache, CachedPlan
 from controllers.safe_set import SafeSet, StoredTrajectory
 from controllers.settings import Level0Settings
 from controllers.signals import BatchPlan, EdgeTrajectory, FallbackCounters, Plan0
@@ -65,6 +67,10 @@ class DecisionMaker0:
         self.lmpc = LMPC(self.settings)  # its own: the QP's hot-start memory is per vehicle
         self.batch = shared_batch(self.settings)
         self.safe_sets: dict[Hashable, SafeSet] = {}
+        s = self.settings
+        self.plan_cache = BatchPlanCache(
+            s.dt, s.batch_cache_heading, s.batch_cache_offset, s.stop_speed
+        )
         self.fail_steps: set[int] = set()
         self._active = False
 
@@ -79,11 +85,14 @@ class DecisionMaker0:
         v_max: float,
         alpha_hat: float,
         origin: tuple[float, float] | None = None,
+        departure: bool = True,
     ) -> BatchPlan:
         """Solve the batch problem from ``start`` to ``goal`` and prepare SS^r of ``edge``.
 
         ``time_budget`` is k_ref − now in seconds (None: no deadline); ``origin`` is the
-        departure node (default: the start position) and fixes the edge frame.
+        departure node (default: the start position) and fixes the edge frame. A
+        ``departure`` (not a re-plan of an edge begun, which passes False) may reuse a cached
+        plan (settings ``batch_cache``; controllers/plan_cache.py).
         """
         s = self.settings
         start = _check_state("start", start)
@@ -95,11 +104,9 @@ class DecisionMaker0:
             raise ValueError(f"soc_ref: must be in [0, 100], got {soc_ref}")
         if time_budget is not None and not time_budget > 0:
             raise ValueError(f"time_budget: must be positive or None, got {time_budget}")
-        at = (float(origin[0]), float(origin[1])) if origin is not None else (start[0], start[1])
-        frame = EdgeFrame(at, goal)
-        x0 = frame.to_edge(start)
-        x0[V] = min(max(x0[V], 0.0), v_max)
-        r = self.batch.solve(x0, frame.length, v_max, alpha_hat, soc_ref, time_budget)
+        frame, x0 = self._departure_frame(start, goal, v_max, origin)
+        r = self._batch_plan(edge, x0, frame.length, v_max, alpha_hat, soc_ref, time_budget,
+                             cached=departure)  # fmt: skip
         batch_traj = StoredTrajectory(r["states"], r["inputs"])
         ss = self.safe_sets.setdefault(edge, SafeSet(s.ss_memory))
         if ss.trajectories and abs(ss.length - frame.length) > s.node_tolerance:
@@ -148,10 +155,74 @@ class DecisionMaker0:
             intervals=r["intervals"],
             soc_relaxed=r["soc_relaxed"],
             solver_fallback=r["solver_fallback"],
+            cached=r["cached"],
         )
         if r["solver_failed"]:
             self.counters.failures += 1
         return self.batch_plan
+
+    @staticmethod
+    def _departure_frame(
+        start: np.ndarray, goal: tuple[float, float], v_max: float,
+        origin: tuple[float, float] | None,
+    ) -> tuple[EdgeFrame, np.ndarray]:  # fmt: skip
+        """The edge frame (from ``origin``, default the start position) and the start in it,
+        its speed within [0, v_max]."""
+        at = (float(origin[0]), float(origin[1])) if origin is not None else (start[0], start[1])
+        frame = EdgeFrame(at, goal)
+        x0 = frame.to_edge(start)
+        x0[V] = min(max(x0[V], 0.0), v_max)
+        return frame, x0
+
+    def _batch_plan(
+        self, edge: Hashable, x0: np.ndarray, length: float, v_max: float, alpha_hat: float,
+        soc_ref: float, time_budget: float | None, cached: bool,
+    ) -> dict[str, Any]:  # fmt: skip
+        """Eq. (batch) from the edge-frame start ``x0``: a cached plan that meets SOC_ref with
+        today's α̂ if ``cached`` and the settings allow, else solved (and kept if it is a
+        SOC-free optimum)."""
+        use_cache = cached and self.settings.batch_cache
+        if use_cache:
+            t0 = time.perf_counter()
+            tol = self.batch.soc_tolerance(alpha_hat)
+            found = self.plan_cache.lookup(edge, x0, v_max, alpha_hat, soc_ref, tol)
+            if found is not None:
+                plan, states = found
+                t_star = plan.time_continuous
+                return {
+                    "states": states,
+                    "inputs": plan.inputs,
+                    "time_continuous": t_star,
+                    "deadline_violated": time_budget is not None and t_star > time_budget + 1e-9,
+                    "soc_violated": False,
+                    "solver_failed": False,
+                    "soc_relaxed": False,
+                    "solver_fallback": False,
+                    "solve_ms": (time.perf_counter() - t0) * 1e3,
+                    "intervals": plan.intervals,
+                    "cached": True,
+                }
+        r = self.batch.solve(x0, length, v_max, alpha_hat, soc_ref, time_budget)
+        r["cached"] = False
+        if use_cache and not r["solver_failed"]:
+            entry = CachedPlan(
+                r["states"], r["inputs"], r["time_continuous"], r["intervals"],
+                r["solver_fallback"],
+            )  # fmt: skip
+            self.plan_cache.keep(edge, v_max, entry, soc_ref, r["soc_relaxed"])
+        return r
+
+    def replay_departure(
+        self, edge: Hashable, start: np.ndarray, goal: tuple[float, float], soc_ref: float,
+        v_max: float, alpha_hat: float, origin: tuple[float, float] | None = None,
+    ) -> None:  # fmt: skip
+        """A departure of a restored history, for the plan cache only: the lookup, and on a
+        miss the solve and what is kept, as :meth:`begin_edge` did then (same start, α̂ and
+        SOC_ref: the same bits), so a resumed run's cache is an uninterrupted run's."""
+        if not self.settings.batch_cache:
+            return
+        frame, x0 = self._departure_frame(_check_state("start", start), goal, v_max, origin)
+        self._batch_plan(edge, x0, frame.length, v_max, alpha_hat, soc_ref, None, cached=True)
 
     # -- step -------------------------------------------------------------------------------
     def is_arrived(self, state: np.ndarray) -> bool:

@@ -137,6 +137,18 @@ class Level0Settings(BaseModel):
         "'fatrop' (structure-exploiting, the problem stage by stage; bench/bench_level0.py "
         "compares them).",
     )
+    batch_cache: bool = Field(
+        False,
+        description="Reuse a batch plan solved at an earlier departure of the same edge from "
+        "nearly the same pose when, its SOC re-simulated with today's α̂, it meets SOC_ref "
+        "(controllers/plan_cache.py); the z, y, θ, v of the plan do not depend on α.",
+    )
+    batch_cache_heading: float = Field(
+        0.01, gt=0, description="A cached plan's start heading within this of the vehicle's [rad]."
+    )
+    batch_cache_offset: float = Field(
+        0.2, gt=0, description="A cached plan's start position within this of the vehicle's [m]."
+    )
     batch_intervals: tuple[int, ...] = Field(
         (25, 50, 100, 200),
         description="Interval counts M of the free-final-time batch OCP; the smallest with "

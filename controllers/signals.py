@@ -36,6 +36,8 @@ class BatchPlan:
     soc_relaxed: bool = False
     # the chosen back end (fatrop) failed and IPOPT solved the problem instead
     solver_fallback: bool = False
+    # reused from DM0's plan cache (an earlier departure from nearly this pose), not solved
+    cached: bool = False
 
     @property
     def planned_time(self) -> float:

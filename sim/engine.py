@@ -62,6 +62,7 @@ class DrivenTraversal:
     states: np.ndarray
     inputs: np.ndarray
     stranded: bool
+    soc_ref: float | None = None  # SOC_ref of the stop it drove to (replays the plan cache)
 
 
 class Engine:
@@ -92,7 +93,9 @@ class Engine:
 
         SA1 gets every ô1 in the order given (so m̂1 is the one at the end of those days);
         each vehicle's Level 0 learns each traversal as at the end of the edge
-        (``Level0Agent.finish_traversal``: SA0's α̂ and DM0's safe sets).
+        (``Level0Agent.finish_traversal``: SA0's α̂ and DM0's safe sets), after its departure
+        replayed to DM0's plan cache (with the α̂ SA0 then had, so the cache's lookups and
+        solves are those of the day itself; a traversal without its SOC_ref is not replayed).
         """
         n = 0
         for o in samples:
@@ -108,8 +111,15 @@ class Engine:
             a, b = pos[d.from_node], pos[d.to_node]
             frame = EdgeFrame((float(a[0]), float(a[1])), (float(b[0]), float(b[1])))
             edge = (d.from_node, d.to_node)
+            agent = self.agents[d.vehicle]
+            if d.soc_ref is not None:
+                goal = (float(b[0]), float(b[1]))
+                soc_goal = min(max(d.soc_ref, 0.0), self.config.world.battery)
+                v_max = float(self.world.v_limit[d.from_node, d.to_node])
+                agent.dm0.replay_departure(edge, d.states[0], goal, soc_goal, v_max,
+                                           agent.sa0.alpha_hat(edge), frame.origin)  # fmt: skip
             driven_edge = EdgeTrajectory(d.states, d.inputs)
-            self.agents[d.vehicle].finish_traversal(driven_edge, d.stranded, edge, frame)
+            agent.finish_traversal(driven_edge, d.stranded, edge, frame)
         return n
 
     # -- Level 1 event at a node arrival ------------------------------------------------------

@@ -14,7 +14,7 @@ builds (``sim.equivalence``):
   the safe set of eq. (lmpc) should make that impossible;
 - **LMPC fallbacks**: steps where the LMPC's QP failed and the shifted batch plan was
   applied instead (and, counted beside them, batch plans that fatrop failed and IPOPT
-  solved, ``batch_fallbacks``).
+  solved, ``batch_fallbacks``, and those taken from DM0's plan cache, ``batch_cached``).
 
 A day's record (:func:`day_quality`) is day-local plain data, stored with the day
 (``days.level0``); the time rises pair traversals across days, so each day keeps its
@@ -39,7 +39,7 @@ def day_quality(
     """One day's Level 0 record: the arrival checks, fallbacks and its eligible drives."""
     checked = below = below_alpha = beyond = 0
     worst = 0.0
-    fallbacks = restarts = relaxed = batch_fallbacks = 0
+    fallbacks = restarts = relaxed = batch_fallbacks = cached = 0
     drives: list[list[float | int]] = []
     for v in day.vehicles:
         for k, tr in enumerate(v.traversals):
@@ -47,6 +47,7 @@ def day_quality(
             restarts += tr.restarts
             relaxed += tr.soc_relaxed
             batch_fallbacks += tr.batch_fallback
+            cached += tr.batch_cached
             if tr.arrived and not tr.soc_violated and not tr.restarts:
                 pred = v.traversals[k - 1].from_node if k else -1
                 drives.append([v.vehicle, pred, tr.from_node, tr.to_node, tr.executed_time,
@@ -81,6 +82,7 @@ def day_quality(
         "restarts": restarts,
         "soc_relaxed": relaxed,
         "batch_fallbacks": batch_fallbacks,
+        "batch_cached": cached,
         "drives": drives,
     }
 
@@ -105,6 +107,7 @@ _SUMMED = (
     "restarts",
     "soc_relaxed",
     "batch_fallbacks",
+    "batch_cached",
 )
 
 
@@ -117,7 +120,7 @@ def run_quality(days: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     pairs = rises = same = same_rises = 0
     for d in days:
         for k in _SUMMED:
-            out[k] += int(d.get(k, 0))  # batch_fallbacks: 0 on days recorded before it
+            out[k] += int(d.get(k, 0))  # batch_fallbacks, batch_cached: 0 on days before them
         out["worst_shortfall"] = max(out["worst_shortfall"], float(d["worst_shortfall"]))
         dt = float(d["dt"])
         for veh, pred, a, b, t, alpha, soc_ref in d["drives"]:

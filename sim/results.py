@@ -121,6 +121,8 @@ class Traversal:
     soc_relaxed: bool = False
     # the batch plan's back end (fatrop) failed and IPOPT solved it (level0.batch_solver)
     batch_fallback: bool = False
+    # the batch plan came from DM0's plan cache, not a solve (level0.batch_cache)
+    batch_cached: bool = False
 
 
 @dataclass
@@ -304,6 +306,10 @@ def to_dict(result: RunResult) -> dict[str, Any]:
         # batch plans solved on IPOPT after the chosen back end (fatrop) failed them
         "batch_fallback_traversals": sum(
             t.batch_fallback for d in result.days for v in d.vehicles for t in v.traversals
+        ),
+        # batch plans taken from DM0's plan cache instead of solved
+        "batch_cached_traversals": sum(
+            t.batch_cached for d in result.days for v in d.vehicles for t in v.traversals
         ),
     }
     return d

@@ -205,7 +205,7 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
             t0 = time.perf_counter()
             fallbacks_before += agent.dm0.counters.total
             agent.begin_edge(edge, x.copy(), goal, soc_goal, v_max,
-                             max(nxt.k_ref - day.now(), dt), origin)  # fmt: skip
+                             max(nxt.k_ref - day.now(), dt), origin, departure=False)  # fmt: skip
             ctx.timers["level0"] += time.perf_counter() - t0
             rest, restarts = 0, restarts + 1
             leg_start = day.now()  # begin_edge counts π0's arrival_step from here
@@ -240,6 +240,7 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
         soc_violated=bp.soc_violated,
         soc_relaxed=bp.soc_relaxed,
         batch_fallback=bp.solver_fallback,
+        batch_cached=bp.cached,
         fallbacks=fallbacks,
         restarts=restarts,
         trace_start=i0,
