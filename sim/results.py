@@ -4,20 +4,28 @@ The records are plain dataclasses of floats, ints, strings and numpy arrays, che
 in the hot loops; their annotations are the one schema. :func:`plain` serialises any of them
 through pydantic (numpy to lists and numbers, NaN/inf to null, properties marked
 ``computed_field`` included): results.json, the database's JSON columns and the API all
-take their data from it, so a field added to a record appears in each.
+take their data from it, so a field added to a record appears in each. The records are also
+the one declaration of each field by name and type: :func:`fields_of` (and :func:`totals_of`
+for a day's totals over its vehicles) lists them for the store's rows (``app/db/store.py``)
+and the API's response models (``app/schemas/records.py``), which derive theirs from it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
+import typing
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from types import MappingProxyType
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
 from pydantic import Field, PlainSerializer, PlainValidator, TypeAdapter, computed_field
+from pydantic.fields import ComputedFieldInfo, FieldInfo
 
 from planners.signals import EdgeBounds, Stop
 
@@ -26,15 +34,75 @@ from planners.signals import EdgeBounds, Stop
 Array = Annotated[np.ndarray, PlainValidator(np.asarray), PlainSerializer(lambda a: a.tolist())]
 
 
+class MayBeNaN:
+    """Marks a float that may be NaN, no value (no plan in force at a visit, no vehicle on a
+    day): null in JSON like every NaN, and nullable where a schema derives from the record."""
+
+
+# A float that may be NaN: the API's derived schemas declare it ``number | null``
+NaNFloat = Annotated[float, MayBeNaN]
+
+F = TypeVar("F", bound=Callable[..., Any])
+_TOTALS: set[Callable[..., Any]] = set()  # the getters marked by total()
+
+
+def total(fget: F) -> F:
+    """Marks a property of :class:`DayResult` as a day's total over its vehicles: not in
+    results.json (which has the vehicles), a column of the store's ``days`` and a field of the
+    API's ``/days`` (:func:`totals_of`). Goes under ``@property``."""
+    _TOTALS.add(fget)
+    return fget
+
+
 @functools.cache
 def _adapter(tp: Any) -> TypeAdapter[Any]:
     return TypeAdapter(tp)
 
 
-def plain(obj: Any, tp: Any = None) -> Any:
-    """``obj`` (a record, or a value of type ``tp``) as JSON data: NaN/inf become null."""
+def plain(obj: Any, tp: Any = None, include: Collection[str] | None = None) -> Any:
+    """``obj`` (a record, or a value of type ``tp``) as JSON data: NaN/inf become null.
+
+    ``include``: only these fields of the record (the others are not serialised at all).
+    """
     target: Any = type(obj) if tp is None else tp
-    return json.loads(_adapter(target).dump_json(obj))
+    return json.loads(
+        _adapter(target).dump_json(obj, include=None if include is None else set(include))
+    )
+
+
+@functools.cache
+def fields_of(record: type, computed: bool = True) -> Mapping[str, Any]:
+    """A record type's fields as :func:`plain` writes them, in its order: name → annotation.
+
+    Its dataclass fields but those marked ``Field(exclude=True)``, then (``computed``) its
+    ``computed_field`` properties with their return types.
+    """
+    hints = typing.get_type_hints(record, include_extras=True)
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(record):
+        tp = hints[f.name]
+        meta = tp.__metadata__ if typing.get_origin(tp) is Annotated else ()
+        if not any(isinstance(m, FieldInfo) and m.exclude for m in meta):
+            out[f.name] = tp
+    if computed:
+        for klass in reversed(record.__mro__):
+            for name, attr in vars(klass).items():
+                info = getattr(attr, "decorator_info", None)
+                if isinstance(info, ComputedFieldInfo):
+                    prop = info.wrapped_property
+                    fget = prop.fget if isinstance(prop, property) else prop
+                    out[name] = typing.get_type_hints(fget, include_extras=True)["return"]
+    return MappingProxyType(out)
+
+
+@functools.cache
+def totals_of(record: type) -> Mapping[str, Any]:
+    """A record's totals (properties marked :func:`total`), in their order: name → type."""
+    out: dict[str, Any] = {}
+    for name, attr in vars(record).items():
+        if isinstance(attr, property) and attr.fget in _TOTALS:
+            out[name] = typing.get_type_hints(attr.fget, include_extras=True)["return"]
+    return MappingProxyType(out)
 
 
 @dataclass
@@ -82,9 +150,9 @@ class Visit:
     """Arrival at a node: the plan in force (SOC_ref, k_ref) against what happened."""
 
     node: int
-    planned_soc: float
-    planned_time: float
-    soc: float
+    planned_soc: NaNFloat
+    planned_time: NaNFloat
+    soc: NaNFloat
     time: float
     charge_time: float = 0.0  # charged here after arriving [s]
 
@@ -156,8 +224,8 @@ class VehicleDay:
     traversals: list[Traversal]
     customers_planned: int
     customers_served: int
-    min_soc_planned: float
-    min_soc_actual: float
+    min_soc_planned: NaNFloat
+    min_soc_actual: NaNFloat
     stranded: bool  # SOC reached 0: stopped for the rest of the day
     late: bool  # the daily time limit passed before it was back at the depot
     returned: bool  # back at the depot
@@ -178,6 +246,8 @@ class VehicleDay:
 
 @dataclass
 class DayResult:
+    """One day of the fleet: its vehicles, and its totals over them (:func:`total`)."""
+
     day: int
     vehicles: list[VehicleDay]
     unserved: list[int]
@@ -185,20 +255,41 @@ class DayResult:
     planning_s: float  # wall time of the day's Level 1 planning (plan + re-plans)
 
     @property
+    @total
     def customers_planned(self) -> int:
         return sum(v.customers_planned for v in self.vehicles)
 
     @property
+    @total
     def customers_served(self) -> int:
         return sum(v.customers_served for v in self.vehicles)
 
     @property
+    @total
+    def failures(self) -> int:
+        return sum(v.failed for v in self.vehicles)
+
+    @property
+    @total
     def stranded(self) -> int:
         return sum(v.stranded for v in self.vehicles)
 
     @property
-    def failures(self) -> int:
-        return sum(v.failed for v in self.vehicles)
+    @total
+    def replans(self) -> int:
+        return sum(v.replans for v in self.vehicles)
+
+    @property
+    @total
+    def min_soc_planned(self) -> NaNFloat:
+        """The lowest of the vehicles' (NaN: no vehicle)."""
+        return min((v.min_soc_planned for v in self.vehicles), default=math.nan)
+
+    @property
+    @total
+    def min_soc_actual(self) -> NaNFloat:
+        """The lowest of the vehicles' (NaN: no vehicle)."""
+        return min((v.min_soc_actual for v in self.vehicles), default=math.nan)
 
 
 @dataclass

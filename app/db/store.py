@@ -3,6 +3,10 @@
 ``store_day`` adds every row of one engine day (summary, vehicles, plans and stops, traces,
 edge observations, bounds, events) to a session; the caller commits it as ONE transaction, so
 a crash loses at most the day in progress. It only takes the engine's plain-data results.
+
+A row's values are its record's fields (``sim.results``) that are its columns, by name
+(:func:`values`): the record declares each field once, the model (``app/db/models.py``) its
+column, and ``tests/app/test_results_parity.py`` checks the two name the same fields.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.models import (
+    Base,
     DayRow,
     EdgeBoundRow,
     EdgeObservationRow,
@@ -27,15 +32,37 @@ from app.db.models import (
     VehicleDayRow,
 )
 from planners.sa1 import edge_key
-from sim.results import DayResult, EdgeDayBounds, Trace, Traversal, VehicleDay, plain
+from sim.results import (
+    DayResult,
+    EdgeDayBounds,
+    Trace,
+    Traversal,
+    VehicleDay,
+    fields_of,
+    plain,
+    totals_of,
+)
 
 TRACE_FIELDS = tuple(f.name for f in dataclasses.fields(Trace))  # the stored columns
 
 
-def _null(x: float | None) -> float | None:
-    """A float column's value: NaN/inf stored as null, as in the JSON columns."""
-    value: float | None = plain(x, float | None)
-    return value
+def columns(row: type[Base]) -> set[str]:
+    """The column names of a table's model."""
+    return set(row.__table__.columns.keys())
+
+
+def values(record: Any, row: type[Base]) -> dict[str, Any]:
+    """The fields of ``record`` (and its totals) that are columns of ``row``, as JSON data.
+
+    Through :func:`sim.results.plain`, as the JSON columns: a NaN float is stored as null.
+    """
+    tp: type = type(record)
+    stored = columns(row)
+    out: dict[str, Any] = plain(record, include=fields_of(tp).keys() & stored)
+    for name, total in totals_of(tp).items():
+        if name in stored:
+            out[name] = plain(getattr(record, name), total)
+    return out
 
 
 def pack_trace(trace: Trace) -> bytes:
@@ -90,22 +117,7 @@ def _events(run_id: int, result: DayResult) -> list[EventRow]:
 def day_row(
     run_id: int, result: DayResult, wall_s: float, level0: dict[str, Any] | None = None
 ) -> DayRow:
-    return DayRow(
-        run_id=run_id,
-        day=result.day,
-        customers_planned=result.customers_planned,
-        customers_served=result.customers_served,
-        failures=result.failures,
-        stranded=result.stranded,
-        replans=sum(v.replans for v in result.vehicles),
-        min_soc_planned=_null(min((v.min_soc_planned for v in result.vehicles), default=None)),
-        min_soc_actual=_null(min((v.min_soc_actual for v in result.vehicles), default=None)),
-        unserved=list(result.unserved),
-        unservable=list(result.unservable),
-        planning_s=result.planning_s,
-        wall_s=wall_s,
-        level0=level0,
-    )
+    return DayRow(run_id=run_id, **values(result, DayRow), wall_s=wall_s, level0=level0)
 
 
 def store_day(
@@ -125,35 +137,9 @@ def store_day(
     day = result.day
     session.add(day_row(run_id, result, wall_s, level0))
     for v in result.vehicles:
-        session.add(
-            VehicleDayRow(
-                run_id=run_id,
-                day=day,
-                vehicle=v.vehicle,
-                customers_planned=v.customers_planned,
-                customers_served=v.customers_served,
-                min_soc_planned=_null(v.min_soc_planned),
-                min_soc_actual=_null(v.min_soc_actual),
-                stranded=v.stranded,
-                late=v.late,
-                returned=v.returned,
-                failed=v.failed,
-                end_time=v.end_time,
-                visits=[plain(x) for x in v.visits],
-                divergences=list(v.divergences),
-            )
-        )
+        session.add(VehicleDayRow(run_id=run_id, day=day, **values(v, VehicleDayRow)))
         for seq, p in enumerate(v.plans):
-            row = PlanRow(
-                run_id=run_id,
-                day=day,
-                vehicle=v.vehicle,
-                seq=seq,
-                time=p.time,
-                cause=p.cause,
-                feasible=p.feasible,
-                served=list(p.served),
-            )
+            row = PlanRow(run_id=run_id, day=day, vehicle=v.vehicle, seq=seq, **values(p, PlanRow))
             row.stops = [PlanStopRow(seq=k, **plain(s)) for k, s in enumerate(p.stops)]
             session.add(row)
         session.add(
@@ -204,19 +190,7 @@ def add_bounds(
     session: Session, run_id: int, bounds: Iterable[tuple[int, int, EdgeDayBounds]]
 ) -> None:
     for i, j, b in bounds:
-        session.add(
-            EdgeBoundRow(
-                run_id=run_id,
-                day=b.day,
-                i=i,
-                j=j,
-                count=b.count,
-                time_lo=b.time_lo,
-                time_hi=b.time_hi,
-                energy_lo=b.energy_lo,
-                energy_hi=b.energy_hi,
-            )
-        )
+        session.add(EdgeBoundRow(run_id=run_id, i=i, j=j, **values(b, EdgeBoundRow)))
 
 
 def observations(session: Session, run_id: int) -> list[EdgeObservationRow]:

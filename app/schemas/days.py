@@ -1,84 +1,60 @@
 """Wire schemas of days, plans and visits, read from the stored rows (``from_attributes``).
 
-What they hold is :mod:`sim.results`' records as the store wrote them (``app.db.store``);
-``tests/app/test_results_parity.py`` checks, field by field, that they serve what
-results.json has.
+Their fields are :mod:`sim.results`' records' (``app/schemas/records.py``), as the store
+wrote them (``app/db/store.py``); ``tests/app/test_results_parity.py`` checks, field by field,
+that they serve what results.json has.
 """
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel
 
-FROM_ROWS = ConfigDict(from_attributes=True)
+from app.schemas.records import FROM_ROWS, from_records
+from planners.signals import Stop
+from sim.results import DayResult, PlanRecord, VehicleDay, Visit
+
+# a vehicle's plans, visits and divergences are served at /plans, its traversals and trace at
+# /trace
+SERVED_ELSEWHERE = ("plans", "visits", "divergences", "traversals", "trace")
 
 
+@from_records(VehicleDay, exclude=SERVED_ELSEWHERE)
 class VehicleSummary(BaseModel):
     model_config = FROM_ROWS
 
-    vehicle: int
-    customers_planned: int
-    customers_served: int
-    min_soc_planned: float | None
-    min_soc_actual: float | None
-    stranded: bool
-    late: bool
-    returned: bool
-    failed: bool
     replans: int = 0  # not a column: counted from the day's plans
-    end_time: float
 
 
+@from_records(DayResult, exclude=("vehicles",))
 class DaySummary(BaseModel):
     """One row of the CLI's table: served per vehicle, min SOC planned/actual, failures."""
 
     model_config = FROM_ROWS
 
-    day: int
-    customers_planned: int
-    customers_served: int
-    failures: int
-    stranded: int
-    replans: int
-    min_soc_planned: float | None
-    min_soc_actual: float | None
-    unserved: list[int]
-    unservable: list[int]
-    planning_s: float
     wall_s: float
     vehicles: list[VehicleSummary] = []
 
 
+@from_records(Stop)
 class StopOut(BaseModel):
     """One row of π1,i (``planners.signals.Stop``), on every route that serves plans."""
 
     model_config = FROM_ROWS
 
-    node: int
-    soc_ref: float
-    k_ref: float
-    charge_time: float
 
-
+@from_records(PlanRecord, computed=False)  # by stop, not results.json's columns
 class PlanOut(BaseModel):
     """π1,i: ``seq`` 0 is the day-start plan, later ones re-plans with their cause."""
 
     model_config = FROM_ROWS
 
     seq: int
-    time: float
-    cause: str
-    feasible: bool
-    served: list[int]
     stops: list[StopOut]
 
 
+@from_records(Visit)
 class VisitOut(BaseModel):
-    node: int
-    planned_soc: float | None
-    planned_time: float | None
-    soc: float | None
-    time: float
-    charge_time: float
+    pass
 
 
 class VehiclePlans(BaseModel):

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 from pydantic import BaseModel
 
+from app.schemas.records import FROM_ROWS, from_records
+from sim.results import EdgeDayBounds
 
-class ObservationOut(BaseModel):
+
+class ObservationOut(BaseModel):  # ô1: the store's row (EdgeObservationRow), not a record's
+    model_config = FROM_ROWS
+
     day: int
     vehicle: int
     from_node: int
@@ -16,13 +21,9 @@ class ObservationOut(BaseModel):
     source_run_id: int | None
 
 
+@from_records(EdgeDayBounds)
 class BoundsOut(BaseModel):
-    day: int
-    count: int
-    time_lo: float
-    time_hi: float
-    energy_lo: float
-    energy_hi: float
+    model_config = FROM_ROWS
 
 
 class EdgeSummary(BaseModel):

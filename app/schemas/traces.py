@@ -6,7 +6,8 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from app.schemas.days import FROM_ROWS, StopOut
+from app.schemas.days import StopOut
+from app.schemas.records import FROM_ROWS
 
 
 class Pi1(BaseModel):

@@ -1,4 +1,10 @@
-"""results.json and the API serve one result model: the same run, compared field by field.
+"""results.json, the store and the API serve one result model (``sim.results``).
+
+The store's columns are declared for the migrations (``app/db/models.py``): each table holds
+its record's fields by name, the rest of the record stored in other rows, and only the keys
+and the service's own columns besides.
+
+The same run, compared field by field:
 
 A tiny run is made twice, by ``hierctl run`` (results.json) and by the service (the same
 preset, seed and days; the engine is deterministic). Every field of results.json's days,
@@ -14,13 +20,24 @@ import json
 from typing import Any
 
 import pytest
+from sqlalchemy import JSON
 from typer.testing import CliRunner
 
 from app.cli import cli
-from app.db.models import PlanStopRow
+from app.db.models import Base, DayRow, EdgeBoundRow, PlanRow, PlanStopRow, VehicleDayRow
+from app.db.store import columns
 from app.schemas.days import StopOut
 from planners.signals import Stop
-from sim.results import PlanRecord, plain
+from sim.results import (
+    DayResult,
+    EdgeDayBounds,
+    MayBeNaN,
+    PlanRecord,
+    VehicleDay,
+    fields_of,
+    plain,
+    totals_of,
+)
 from tests.app.conftest import finished, wait_for
 
 RUN = {"preset": "small", "seed": 1, "days": 2}
@@ -68,6 +85,48 @@ def test_a_plan_stop_has_one_shape_in_the_engine_the_store_and_the_api() -> None
     assert {c.name for c in PlanStopRow.__table__.columns} - {"id", "plan_id", "seq"} == fields
     record = plain(PlanRecord(0.0, "day start", (Stop(0, 100.0, 0.0),), [], True))
     assert {"nodes" if f == "node" else f for f in fields} <= set(record)
+
+
+# record, its table, the record's fields stored elsewhere, the table's columns of its own
+TABLES: list[tuple[type, type[Base], set[str], set[str]]] = [
+    # the vehicles: vehicle_days
+    (DayResult, DayRow, {"vehicles"}, {"id", "run_id", "wall_s", "level0", "finished_at"}),
+    # plans and stops: plans, plan_stops; traversals and trace: traces; replans: count of plans
+    (
+        VehicleDay,
+        VehicleDayRow,
+        {"plans", "traversals", "trace", "replans"},
+        {"id", "run_id", "day"},
+    ),
+    # the stops by row (plan_stops); nodes ... min_soc: results.json's view of them by column
+    (
+        PlanRecord,
+        PlanRow,
+        {"nodes", "soc_ref", "k_ref", "charge_time", "min_soc"},
+        {"id", "run_id", "day", "vehicle", "seq"},
+    ),
+    (EdgeDayBounds, EdgeBoundRow, set(), {"id", "run_id", "i", "j"}),
+]
+
+
+@pytest.mark.parametrize(
+    ("record", "row", "elsewhere", "own"), TABLES, ids=lambda x: getattr(x, "__name__", "")
+)
+def test_each_table_holds_its_records_fields(record, row, elsewhere, own) -> None:
+    """A field added to a record needs its column (and migration), or a place declared here."""
+    declared = {**fields_of(record), **totals_of(record)}
+    cols = {c.name: c for c in row.__table__.columns}
+    assert set(declared) - columns(row) == elsewhere, f"{record.__name__} fields without a column"
+    assert columns(row) - set(declared) == own, f"{row.__tablename__} columns of no field"
+    for name in set(declared) & columns(row):
+        tp, col = declared[name], cols[name]
+        nan = getattr(tp, "__metadata__", ()) == (MayBeNaN,)
+        assert col.nullable == nan, f"{row.__tablename__}.{name}: nullable as the record"
+        base = float if nan else tp
+        if base in (int, float, bool, str):
+            assert issubclass(col.type.python_type, base), f"{row.__tablename__}.{name}"
+        else:  # a list (of numbers, strings or records): JSON data
+            assert isinstance(col.type, JSON), f"{row.__tablename__}.{name}: JSON"
 
 
 def test_the_api_serves_every_field_of_results_json(server, results) -> None:

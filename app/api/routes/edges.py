@@ -20,17 +20,6 @@ router = APIRouter(prefix="/runs", tags=["edges"])
 Db = Annotated[Session, Depends(get_db)]
 
 
-def _bounds(b: EdgeBoundRow) -> BoundsOut:
-    return BoundsOut(
-        day=b.day,
-        count=b.count,
-        time_lo=b.time_lo,
-        time_hi=b.time_hi,
-        energy_lo=b.energy_lo,
-        energy_hi=b.energy_hi,
-    )
-
-
 @router.get("/{run_id}/edges", response_model=list[EdgeSummary], summary="Learned edges")
 def list_edges(run_id: PathInt, db: Db) -> list[EdgeSummary]:
     """Every edge with history: its number of observations and its latest bounds."""
@@ -68,7 +57,7 @@ def list_edges(run_id: PathInt, db: Db) -> list[EdgeSummary]:
             i=i,
             j=j,
             observations=counts.get((i, j), 0),
-            latest=_bounds(latest[(i, j)]) if (i, j) in latest else None,
+            latest=BoundsOut.model_validate(latest[(i, j)]) if (i, j) in latest else None,
         )
         for i, j in keys
     ]
@@ -104,18 +93,6 @@ def get_edge(run_id: PathInt, i: PathInt, j: PathInt, db: Db) -> EdgeDetail:
     return EdgeDetail(
         i=i,
         j=j,
-        observations=[
-            ObservationOut(
-                day=o.day,
-                vehicle=o.vehicle,
-                from_node=o.from_node,
-                to_node=o.to_node,
-                time=o.time,
-                energy=o.energy,
-                inherited=o.inherited,
-                source_run_id=o.source_run_id,
-            )
-            for o in obs
-        ],
-        bounds=[_bounds(b) for b in bounds],
+        observations=[ObservationOut.model_validate(o) for o in obs],
+        bounds=[BoundsOut.model_validate(b) for b in bounds],
     )
