@@ -8,8 +8,11 @@ replays the sequence on each back end and compares the result with the recorded 
 
 - qpOASES, the default: the fused linearisation + QP call through its buffer (the replay
   should give back the recorded numbers; it times the default path);
-- DAQP (a dual active-set solver for dense QPs) on the same condensed QP, at the default
-  Hessian regularisation and at 100 times it (the λ and ε columns have no other curvature);
+- DAQP (a dual active-set solver for dense QPs) on the same condensed QP, the LMPC's
+  ``qp_solver = "daqp"``: the linearisation one CasADi call into preallocated arrays, DAQP's
+  workspace hot-started from the previous QP's active set along an edge, qpOASES on the
+  fused call for a QP DAQP fails (counted); run alternately with qpOASES, twice each, the
+  lower CPU of each kept (a shared machine);
 - HPIPM (a Riccati interior-point solver) on the same QP lifted stage by stage: the states
   kept as variables with the Euler dynamics as equality rows, λ, σ, ε as inputs of the last
   stage carried into the terminal state. Linearised at the simulated states of w (zero
@@ -75,9 +78,11 @@ def record(days: int) -> list[Solve | int]:
     return seq
 
 
-def replay_lmpc(seq: list[Solve | int], settings: Level0Settings) -> tuple[list, float]:
+def replay_lmpc(
+    seq: list[Solve | int], settings: Level0Settings, fallbacks: list[int] | None = None
+) -> tuple[list, float]:
     """Replay on controllers.lmpc.LMPC (its QP solver from ``settings``), one per vehicle as
-    in the engine: results, CPU s."""
+    in the engine: results, CPU s; the QPs DAQP failed appended to ``fallbacks``."""
     lmpcs: dict[int, LMPC] = {}
     out, cpu = [], 0.0
     for r in seq:
@@ -91,6 +96,8 @@ def replay_lmpc(seq: list[Solve | int], settings: Level0Settings) -> tuple[list,
         w, _, ok = lm.solve(r.w0, r.p, bounds, r.iterations)
         cpu += time.process_time() - t0
         out.append((w, ok, None))
+    if fallbacks is not None:
+        fallbacks.append(sum(lm.qp_fallbacks for lm in lmpcs.values()))
     return out, cpu
 
 
@@ -231,15 +238,16 @@ def main(days: int = 1) -> None:
     seq = record(days)
     solves = [r for r in seq if not isinstance(r, int)]
     print(f"recorded {len(solves)} LMPC solves over {days} paper day(s)", flush=True)
-    # model_copy skips validation: DAQP is not a qp_solver choice of the settings
+    daqp = Level0Settings(qp_solver="daqp")
+    fallbacks: list[int] = []
+    # alternately, twice each: the lower CPU of each (other jobs share the machine)
+    runs = {"qpOASES (default, fused buffer call)": [], "DAQP (qp_solver 'daqp')": []}
+    for _ in range(2):
+        runs["qpOASES (default, fused buffer call)"].append(replay_lmpc(seq, s))
+        runs["DAQP (qp_solver 'daqp')"].append(replay_lmpc(seq, daqp, fallbacks))
+    best = {name: min(r, key=lambda oc: oc[1]) for name, r in runs.items()}
     backends = {
-        "qpOASES (default, fused buffer call)": lambda: replay_lmpc(seq, s),
-        "DAQP, regularisation 1e-6": lambda: replay_lmpc(
-            seq, s.model_copy(update={"qp_solver": "daqp"})
-        ),
-        "DAQP, regularisation 1e-4": lambda: replay_lmpc(
-            seq, s.model_copy(update={"qp_solver": "daqp", "hessian_regularisation": 1e-4})
-        ),
+        **{name: (lambda oc=oc: oc) for name, oc in best.items()},
         "HPIPM, lifted QP (direct call)": lambda: replay_hpipm(seq, s),
     }
     rows = []
@@ -249,8 +257,9 @@ def main(days: int = 1) -> None:
         both = [(w, r.w) for (w, ok, _), r in zip(out, solves, strict=True) if ok and r.ok]
         dev = np.array([np.max(np.abs(a - b)) for a, b in both])
         its = [i for *_, it in out if it for i in it]
+        fell = str(fallbacks[0]) if name.startswith("DAQP") else "—"
         row = (
-            f"| {name} | {len(out)} | {failed} | {np.median(dev):.1e} / "
+            f"| {name} | {len(out)} | {failed} | {fell} | {np.median(dev):.1e} / "
             f"{np.percentile(dev, 99):.1e} / {dev.max():.1e} | {1e6 * cpu / len(out):.0f} | "
             f"{int(np.median(its)) if its else '—'} |"
         )
@@ -268,12 +277,14 @@ def main(days: int = 1) -> None:
         "control step "
         "(the first step of an edge takes 8 SQP iterations, the others 1). HPIPM takes the "
         "QP lifted stage by stage (module docstring) and is called directly: inside the fused "
-        "MX Function CasADi 3.8.2's interface segfaults. 1-minute load average "
+        "MX Function CasADi 3.8.2's interface segfaults. DAQP through CasADi's own conic "
+        "plugin inside the fused call (no hot start) took 326 µs a step with 169 failures "
+        "(2026-12-21, this section then). 1-minute load average "
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.",
         "",
-        "| QP solver | steps | failed | largest Δw: median / p99 / max | CPU per step [µs] "
-        "| solver iterations (median) |",
-        "|---|---|---|---|---|---|",
+        "| QP solver | steps | failed | QPs on qpOASES after DAQP failed "
+        "| largest Δw: median / p99 / max | CPU per step [µs] | solver iterations (median) |",
+        "|---|---|---|---|---|---|---|",
         *rows,
         "",
         f"Reproduce: `.venv/bin/python -m bench.bench_qp {days}`.",

@@ -32,7 +32,11 @@ way as V far from the node (progress lowers both), so it does not bias the route
 The states are eliminated (single shooting over N = 10 steps is well conditioned), which leaves
 a dense QP of 2N + K + 3 variables. Back ends, all built ONCE here and called with new parameters:
 ``rti`` — real-time iteration: one Gauss-Newton SQP step per control step, the QP solved by
-``conic`` (qpOASES by default), linearisation and QP fused in one CasADi Function;
+``conic`` (qpOASES by default), linearisation and QP fused in one CasADi Function; with
+``qp_solver = "daqp"`` the linearisation is one CasADi call into preallocated arrays and the
+QP goes to DAQP (a dual active-set solver for dense QPs) through its reusable workspace,
+hot-started from the previous step's active set along an edge; a QP DAQP fails is solved
+again on the fused qpOASES call (counted, ``qp_fallbacks``);
 ``ipopt`` — the same NLP solved to convergence every step (reference).
 """
 
@@ -50,6 +54,8 @@ import numpy as np
 from controllers.batch import raise_if_interrupted
 from controllers.dynamics import NU, NX, SOC, THETA, V, euler_step
 from controllers.settings import Level0Settings
+
+_DAQP_INF = 1e30  # DAQP's default infinity (its settings' "inf")
 
 
 @contextlib.contextmanager
@@ -122,6 +128,10 @@ class LMPC:
             self._w_out, self._x_out = np.zeros(self.nw), np.zeros(NX * (n + 1))
             self._bounds_in_args: tuple[np.ndarray, ...] | None = None
             self._p = self._args[1]  # fill_params writes the parameters in place
+            self.qp_fallbacks = 0  # QPs DAQP failed and qpOASES solved (qp_solver "daqp")
+            self._daqp: Any = None
+            if s.qp_solver == "daqp":
+                self._setup_daqp(w, p, g, jac, ca.gradient(f, w), hess)
             self._build_step()
         else:
             opts = {"print_time": False, **{f"ipopt.{a}": b for a, b in s.ipopt_options.items()}}
@@ -154,7 +164,7 @@ class LMPC:
         with _quiet():
             qp = ca.conic(
                 "lmpc_qp",
-                self.settings.qp_solver,
+                self._conic_solver,
                 {"h": ca.Sparsity.dense(self.nw, self.nw), "a": self._jac_sparsity},
                 self._qp_options(),
             )
@@ -170,7 +180,7 @@ class LMPC:
         # stats()["success"] is False. Other QP solvers' interfaces return 0 whatever their
         # status (OSQP: measured), so they keep the plain call and its stats.
         self._buf = None
-        if self.settings.qp_solver == "qpoases":
+        if self._conic_solver == "qpoases":
             self._buf, self._eval = self._step.buffer()
             # (CasADi's stubs list the byte size that its SWIG typemap takes from the buffer)
             for i, a in enumerate(self._args):
@@ -179,6 +189,84 @@ class LMPC:
             self._buf.set_res(1, memoryview(self._x_out))  # type: ignore[call-arg, arg-type]
         self.rebuilds = getattr(self, "rebuilds", -1) + 1
         self._fresh = True  # qpOASES prints its banner at the first call
+
+    @property
+    def _conic_solver(self) -> str:
+        """The QP solver of the fused CasADi call: the setting's, qpOASES behind DAQP."""
+        qp = self.settings.qp_solver
+        return "qpoases" if qp == "daqp" else qp
+
+    def _setup_daqp(
+        self, w: ca.SX, p: ca.SX, g: ca.SX, jac: ca.SX, grad: ca.SX, hess: ca.SX
+    ) -> None:
+        """The DAQP path's linearisation as one CasADi call through a buffer bound to
+        preallocated arrays: g, the Jacobian (written transposed, i.e. row-major, as DAQP
+        reads it), the gradient and the dense Hessian; and the prediction likewise."""
+        import daqp  # the optional QP solver of qp_solver = "daqp"
+
+        nw, ng = self.nw, self.ng
+        lin = ca.Function("lmpc_lin_dense", [w, p], [g, ca.densify(jac.T), grad, ca.densify(hess)])
+        self._lin_fn = lin  # the buffer keeps no reference to its Function
+        self._lin_buf, self._lin_eval = lin.buffer()
+        self._g = np.zeros(ng)
+        self._a = np.zeros((ng, nw))  # C order: row i is ∂g_i/∂w
+        self._grad = np.zeros(nw)
+        self._h = np.zeros((nw, nw))
+        self._w_in = np.zeros(nw)
+        self._lin_buf.set_arg(0, memoryview(self._w_in))  # type: ignore[call-arg, arg-type]
+        self._lin_buf.set_arg(1, memoryview(self._args[1]))  # type: ignore[call-arg, arg-type]
+        for i, a in enumerate((self._g, self._a, self._grad, self._h)):
+            self._lin_buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        self._pred_fn = self.predict
+        self._pred_buf, self._pred_eval = self.predict.buffer()
+        self._pred_w = np.zeros(nw)
+        self._pred_x = np.zeros(NX * (self.n + 1))
+        self._pred_buf.set_arg(0, memoryview(self._pred_w))  # type: ignore[call-arg, arg-type]
+        self._pred_buf.set_arg(1, memoryview(self._args[1]))  # type: ignore[call-arg, arg-type]
+        self._pred_buf.set_res(0, memoryview(self._pred_x))  # type: ignore[call-arg, arg-type]
+        self._bu = np.zeros(nw + ng)
+        self._bl = np.zeros(nw + ng)
+        self._sense = np.zeros(nw + ng, dtype=np.int32)
+        self._daqp = daqp.Model()
+        self._daqp_warm = False
+
+    def _daqp_iteration(self) -> bool:
+        """One SQP iteration on DAQP from ``_args`` into ``_w_out``/``_x_out``; False if
+        DAQP failed (nothing written)."""
+        w, lbg, ubg, lbw, ubw = (self._args[i] for i in (0, 2, 3, 4, 5))
+        self._w_in[:] = w
+        self._lin_eval()
+        nw = self.nw
+        np.subtract(ubw, w, out=self._bu[:nw])
+        np.subtract(lbw, w, out=self._bl[:nw])
+        np.subtract(ubg, self._g, out=self._bu[nw:])
+        np.subtract(lbg, self._g, out=self._bl[nw:])
+        # DAQP's infinity is a finite 1e30: inf − inf in its bound updates gave NaN steps
+        np.clip(self._bu, -_DAQP_INF, _DAQP_INF, out=self._bu)
+        np.clip(self._bl, -_DAQP_INF, _DAQP_INF, out=self._bl)
+        if self._daqp_warm:  # the previous QP's active set is DAQP's start
+            # H is not passed: the Gauss-Newton Hessian of a cost quadratic in w is constant
+            # (2 JᵣᵀJᵣ + regularisation), and DAQP refactors what it is given (measured: an
+            # update with H costs as much as the solve)
+            flag = self._daqp.update(f=self._grad, A=self._a, bupper=self._bu, blower=self._bl)
+        else:
+            self._sense[nw:] = np.where(lbg == ubg, 5, 0)  # equality rows
+            flag, _ = self._daqp.setup(
+                self._h, self._grad, self._a, self._bu, self._bl, self._sense
+            )
+        if flag < 0:
+            self._daqp_warm = False
+            return False
+        dw, _, exitflag, _ = self._daqp.solve()
+        if exitflag < 1 or not np.isfinite(dw).all():
+            self._daqp_warm = False
+            return False
+        self._daqp_warm = True
+        np.add(w, dw, out=self._w_out)
+        self._pred_w[:] = self._w_out
+        self._pred_eval()
+        self._x_out[:] = self._pred_x
+        return True
 
     def reset(self) -> None:
         """Forget the QP solver's warm-start memory (called at every departure).
@@ -192,10 +280,11 @@ class LMPC:
         """
         if self.settings.backend == "rti":
             self._build_step()
+            self._daqp_warm = False
 
     def _qp_options(self) -> dict[str, Any]:
         s = self.settings
-        if s.qp_solver == "qpoases":
+        if self._conic_solver == "qpoases":
             # the Gauss-Newton Hessian is positive definite (regularised), so qpOASES's
             # zero-curvature tests never fire: skipping them saves ~10 % of the QP, same iterates
             return {"printLevel": "none", "enableNZCTests": False, "error_on_fail": False}
@@ -253,7 +342,11 @@ class LMPC:
 
     def _iterate(self) -> str | None:
         """One SQP iteration (``_rti_iteration``), silencing qpOASES's banner at a fresh
-        solver's first call."""
+        solver's first call; on DAQP first if it is the QP solver."""
+        if self._daqp is not None:
+            if self._daqp_iteration():
+                return None
+            self.qp_fallbacks += 1
         if not self._fresh:
             return self._rti_iteration()
         with _quiet():
@@ -278,7 +371,7 @@ class LMPC:
                 for _ in range(iterations):
                     a_w[:] = w
                     failure = self._iterate()
-                    if failure is not None and self.settings.qp_solver == "qpoases":
+                    if failure is not None and self._conic_solver == "qpoases":
                         # A hot start can fail where the QP itself is fine: on short edges
                         # left at rest with a sharp turn, the working set carried over broke
                         # qpOASES's TQ factorisation ("abnormal termination", measured). The
@@ -290,7 +383,7 @@ class LMPC:
                         failure = self._iterate()
                     if failure is not None:
                         self.last_failure = failure
-                        if self.settings.qp_solver == "qpoases":
+                        if self._conic_solver == "qpoases":
                             self._build_step()
                         return w0, np.empty((0, NX)), False
                     w = self._w_out.copy()

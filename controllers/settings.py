@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from controllers.dynamics import A_MAX, DELTA_MAX, DT
 
 LmpcBackend = Literal["rti", "ipopt"]
-QpSolver = Literal["qpoases", "osqp", "proxqp"]
+QpSolver = Literal["qpoases", "osqp", "proxqp", "daqp"]
 BatchSolver = Literal["ipopt", "fatrop"]
 IpoptValue = float | int | str
 
@@ -121,7 +121,11 @@ class Level0Settings(BaseModel):
         description="LMPC back end: 'rti' = real-time-iteration SQP (Gauss-Newton QPs) or "
         "'ipopt' = the same NLP solved to convergence every step.",
     )
-    qp_solver: QpSolver = Field("qpoases", description="QP solver of the 'rti' back end.")
+    qp_solver: QpSolver = Field(
+        "qpoases",
+        description="QP solver of the 'rti' back end; 'daqp' (the daqp package) hot-starts "
+        "each QP from the previous step's active set, qpOASES solving what it fails.",
+    )
     rti_iterations: int = Field(1, ge=1, le=20, description="SQP iterations per control step.")
     rti_first_iterations: int = Field(
         8, ge=1, le=50, description="SQP iterations at the first step of an edge (cold start)."

@@ -121,3 +121,57 @@ def test_fill_params_writes_what_params_builds() -> None:
         x0, ss, val = rng.normal(size=5), rng.normal(size=(lm.k, 5)), rng.random(lm.k)
         want = LMPC.params(x0, 0.31, ss, val, 42.0)
         assert np.array_equal(lm.fill_params(x0, 0.31, ss, val, 42.0), want)
+
+
+def test_daqp_solves_the_qps_qpoases_solves() -> None:
+    """qp_solver "daqp": the same SQP iterations, the QP on DAQP, hot-started along the edge
+    from the previous QP's active set; the solution is qpOASES's within the QP tolerance."""
+    ref, dq = DecisionMaker0(), DecisionMaker0(Level0Settings(qp_solver="daqp"))
+    w0, p, bounds = _edge_problem(ref)
+    _edge_problem(dq)
+    for iterations in (8, 1, 1):  # a cold first step, then hot-started ones
+        wr, xr, okr = ref.lmpc.solve(w0, p, bounds, iterations)
+        wd, xd, okd = dq.lmpc.solve(w0, p, bounds, iterations)
+        assert okr and okd
+        np.testing.assert_allclose(wd, wr, atol=1e-6)
+        np.testing.assert_allclose(xd, xr, atol=1e-6)
+        w0 = wr
+    assert dq.lmpc.qp_fallbacks == 0 and dq.lmpc._daqp_warm
+
+
+def test_a_qp_daqp_fails_is_solved_on_qpoases_and_counted(monkeypatch) -> None:
+    ref, dq = DecisionMaker0(), DecisionMaker0(Level0Settings(qp_solver="daqp"))
+    w0, p, bounds = _edge_problem(ref)
+    _edge_problem(dq)
+
+    class Failing:  # DAQP's workspace, its every solve reported failed (exitflag -1)
+        def __init__(self, model: object) -> None:
+            self.setup, self.update = model.setup, model.update  # type: ignore[attr-defined]
+
+        def solve(self) -> tuple:
+            return np.zeros(dq.lmpc.nw), 0.0, -1, {}
+
+    monkeypatch.setattr(dq.lmpc, "_daqp", Failing(dq.lmpc._daqp))
+    wr, xr, _ = ref.lmpc.solve(w0, p, bounds, 3)
+    wd, xd, ok = dq.lmpc.solve(w0, p, bounds, 3)
+    assert ok and dq.lmpc.qp_fallbacks == 3 and not dq.lmpc._daqp_warm
+    # qpOASES's own answer, bit for bit: the fused call on the same arguments
+    assert np.array_equal(wd, wr) and np.array_equal(xd, xr)
+
+
+def test_daqp_drives_an_edge_like_qpoases() -> None:
+    ends = {}
+    for qp in ("qpoases", "daqp"):
+        dm = DecisionMaker0(Level0Settings(qp_solver=qp))
+        x = np.array([0.0, 0.0, 0.8, 0.0, 90.0])
+        plan = dm.begin_edge("e", x, (40.0, 0.0), 50.0, None, 8.0, 0.3)
+        plant = Plant(0.3, Constraints(8.0))
+        for _ in range(3 * plan.steps):
+            if dm.is_arrived(x):
+                break
+            u, _ = dm.step(x)
+            x = plant.step(x, u)
+        assert dm.is_arrived(x) and dm.counters.total == 0
+        ends[qp] = (dm._k, x[4])
+    assert abs(ends["daqp"][0] - ends["qpoases"][0]) <= 1  # steps to the node
+    assert ends["daqp"][1] == pytest.approx(ends["qpoases"][1], abs=0.01)
