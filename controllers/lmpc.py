@@ -113,6 +113,7 @@ class LMPC:
         )
         self.nw, self.ng, self.np = w.numel(), g.numel(), p.numel()
         self.cold_retries = 0  # failed hot starts solved again cold (see solve)
+        self.qp_fallbacks = 0  # QPs DAQP failed and qpOASES solved (qp_solver "daqp")
         self.w_slack = np.zeros(3)  # warm start of [σ, ε]
         self.predict = ca.Function("predict", [w, p], [x.T])
         if s.backend == "rti":
@@ -128,7 +129,6 @@ class LMPC:
             self._w_out, self._x_out = np.zeros(self.nw), np.zeros(NX * (n + 1))
             self._bounds_in_args: tuple[np.ndarray, ...] | None = None
             self._p = self._args[1]  # fill_params writes the parameters in place
-            self.qp_fallbacks = 0  # QPs DAQP failed and qpOASES solved (qp_solver "daqp")
             self._daqp: Any = None
             if s.qp_solver == "daqp":
                 self._setup_daqp(w, p, g, jac, ca.gradient(f, w), hess)

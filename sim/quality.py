@@ -14,7 +14,8 @@ builds (``sim.equivalence``):
   the safe set of eq. (lmpc) should make that impossible;
 - **LMPC fallbacks**: steps where the LMPC's QP failed and the shifted batch plan was
   applied instead (and, counted beside them, batch plans that fatrop failed and IPOPT
-  solved, ``batch_fallbacks``, and those taken from DM0's plan cache, ``batch_cached``).
+  solved, ``batch_fallbacks``, and those taken from DM0's plan cache, ``batch_cached``; and
+  the LMPC's QPs that DAQP failed and qpOASES solved, ``qp_fallbacks``).
 
 A day's record (:func:`day_quality`) is day-local plain data, stored with the day
 (``days.level0``); the time rises pair traversals across days, so each day keeps its
@@ -39,7 +40,7 @@ def day_quality(
     """One day's Level 0 record: the arrival checks, fallbacks and its eligible drives."""
     checked = below = below_alpha = beyond = 0
     worst = 0.0
-    fallbacks = restarts = relaxed = batch_fallbacks = cached = 0
+    fallbacks = restarts = relaxed = batch_fallbacks = cached = qp_fallbacks = 0
     drives: list[list[float | int]] = []
     for v in day.vehicles:
         for k, tr in enumerate(v.traversals):
@@ -48,6 +49,7 @@ def day_quality(
             relaxed += tr.soc_relaxed
             batch_fallbacks += tr.batch_fallback
             cached += tr.batch_cached
+            qp_fallbacks += tr.qp_fallbacks
             if tr.arrived and not tr.soc_violated and not tr.restarts:
                 pred = v.traversals[k - 1].from_node if k else -1
                 drives.append([v.vehicle, pred, tr.from_node, tr.to_node, tr.executed_time,
@@ -83,6 +85,7 @@ def day_quality(
         "soc_relaxed": relaxed,
         "batch_fallbacks": batch_fallbacks,
         "batch_cached": cached,
+        "qp_fallbacks": qp_fallbacks,
         "drives": drives,
     }
 
@@ -108,6 +111,7 @@ _SUMMED = (
     "soc_relaxed",
     "batch_fallbacks",
     "batch_cached",
+    "qp_fallbacks",
 )
 
 
@@ -120,7 +124,7 @@ def run_quality(days: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     pairs = rises = same = same_rises = 0
     for d in days:
         for k in _SUMMED:
-            out[k] += int(d.get(k, 0))  # batch_fallbacks, batch_cached: 0 on days before them
+            out[k] += int(d.get(k, 0))  # the batch_* and qp_fallbacks: 0 on days before them
         out["worst_shortfall"] = max(out["worst_shortfall"], float(d["worst_shortfall"]))
         dt = float(d["dt"])
         for veh, pred, a, b, t, alpha, soc_ref in d["drives"]:

@@ -191,6 +191,8 @@ class Traversal:
     batch_fallback: bool = False
     # the batch plan came from DM0's plan cache, not a solve (level0.batch_cache)
     batch_cached: bool = False
+    # LMPC QPs that DAQP failed and qpOASES solved on this edge (level0.qp_solver "daqp")
+    qp_fallbacks: int = 0
 
 
 @dataclass
@@ -401,6 +403,10 @@ def to_dict(result: RunResult) -> dict[str, Any]:
         # batch plans taken from DM0's plan cache instead of solved
         "batch_cached_traversals": sum(
             t.batch_cached for d in result.days for v in d.vehicles for t in v.traversals
+        ),
+        # LMPC QPs that DAQP failed and qpOASES solved
+        "qp_fallbacks": sum(
+            t.qp_fallbacks for d in result.days for v in d.vehicles for t in v.traversals
         ),
     }
     return d

@@ -181,6 +181,7 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
     ctx.timers["level0"] += time.perf_counter() - t0
     x = day.x
     depart, soc0, i0 = day.now(), float(x[SOC]), len(buf)
+    qp_before = agent.dm0.lmpc.qp_fallbacks
     leg_start = depart  # when Level 0's step count k started (departure or last restart)
     xs, us = [x.copy()], []
     arrived = False
@@ -241,6 +242,7 @@ def _drive(day: _Day, a_node: int, nxt: Stop) -> Generator[simpy.Event, None, Tr
         soc_relaxed=bp.soc_relaxed,
         batch_fallback=bp.solver_fallback,
         batch_cached=bp.cached,
+        qp_fallbacks=agent.dm0.lmpc.qp_fallbacks - qp_before,
         fallbacks=fallbacks,
         restarts=restarts,
         trace_start=i0,
