@@ -3,13 +3,14 @@
 Run: .venv/bin/python -m bench.bench_speed [DAYS] [ROUNDS]   (writes section `speed` of
 docs/benchmarks.md)
 
-Runs the `paper` preset (P_E 0.95) in three configurations, alternately in one process, ROUNDS
+Runs the `paper` preset (P_E 0.95) in five configurations, alternately in one process, ROUNDS
 times each: the default (batch OCP on IPOPT, the router's label loops compiled), the same with
-the label loops interpreted (planners/native.py's reference path), and the batch OCP on
-fatrop. Prints and records the CPU time of each run (robust to other jobs on a shared
-machine), the ratios, and the split of the time between the solvers (IPOPT or fatrop inside
-the batch solve, qpOASES + the linearisation inside the LMPC's buffer call, measured around
-those calls), Level 1 and the Python around them. The runs' results are compared with the
+the label loops interpreted (planners/native.py's reference path), the batch OCP on fatrop,
+fatrop with DM0's plan cache, and those with the LMPC's QP on DAQP (issue 32). Prints and
+records the CPU time of each run (robust to other jobs on a shared machine), the ratios, and
+the split of the time between the solvers (IPOPT or fatrop inside the batch solve, one SQP
+iteration of the LMPC: its linearisation and QP, on qpOASES's fused call or on DAQP, measured
+around those calls), Level 1 and the Python around them. The runs' results are compared with the
 default's: served customers per day, failures, executed times, visit SOCs. Also the first
 use's compile time of the label loops (into an empty cache, in a process of its own) and
 where the cache lives.
@@ -36,24 +37,28 @@ from controllers.lmpc import LMPC
 from planners import native
 from sim.engine import run
 from sim.presets import preset
-from sim.results import RunResult
+from sim.results import RunResult, to_dict
 
 TARGET_S = 12.0
-# name: (batch solver, router's label loops compiled)
-CONFIGS = {
-    "default": ("ipopt", True),
-    "label loops interpreted": ("ipopt", False),
-    "batch on fatrop": ("fatrop", True),
+# name: (Level 0 overrides, router's label loops compiled)
+FATROP_CACHE = {"batch_solver": "fatrop", "batch_cache": True}
+CONFIGS: dict[str, tuple[dict[str, object], bool]] = {
+    "default": ({}, True),
+    "label loops interpreted": ({}, False),
+    "batch on fatrop": ({"batch_solver": "fatrop"}, True),
+    "fatrop + plan cache": (FATROP_CACHE, True),
+    "fatrop + plan cache + DAQP": ({**FATROP_CACHE, "qp_solver": "daqp"}, True),
 }
+QP = "LMPC SQP iteration"
 
 
 @contextmanager
 def timed_calls(spent: dict[str, float]) -> Iterator[None]:
     """Add the seconds spent in the batch solve's NLP call and in the LMPC's QP call."""
-    orig_solver, orig_rti = BatchOCP._solver, LMPC._rti_iteration
+    orig_solver, orig_iterate = BatchOCP._solver, LMPC._iterate
 
-    def solver(self: BatchOCP, m: int) -> Callable:
-        inner = orig_solver(self, m)
+    def solver(self: BatchOCP, m: int, kind: str = "ipopt") -> Callable:
+        inner = orig_solver(self, m, kind)
 
         class Timed:
             def __call__(self, **kw: object) -> object:
@@ -68,26 +73,26 @@ def timed_calls(spent: dict[str, float]) -> Iterator[None]:
 
         return Timed()
 
-    def rti(self: LMPC) -> str | None:
+    def iterate(self: LMPC) -> str | None:
         t0 = time.process_time()
         try:
-            return orig_rti(self)
+            return orig_iterate(self)
         finally:
-            spent["LMPC QP (lin + qpOASES)"] += time.process_time() - t0
+            spent[QP] += time.process_time() - t0
 
-    BatchOCP._solver, LMPC._rti_iteration = solver, rti  # type: ignore[method-assign]
+    BatchOCP._solver, LMPC._iterate = solver, iterate  # type: ignore[method-assign]
     try:
         yield
     finally:
-        BatchOCP._solver, LMPC._rti_iteration = orig_solver, orig_rti  # type: ignore[method-assign]
+        BatchOCP._solver, LMPC._iterate = orig_solver, orig_iterate  # type: ignore[method-assign]
 
 
 def one_run(
-    days: int, batch_solver: str, compiled: bool
+    days: int, level0: dict[str, object], compiled: bool
 ) -> tuple[float, dict[str, float], RunResult]:
     cfg = preset("paper").with_overrides(days=days)
     cfg = cfg.model_copy(
-        update={"level0": cfg.level0.model_copy(update={"batch_solver": batch_solver})}
+        update={"level0": cfg.level0.model_validate({**cfg.level0.model_dump(), **level0})}
     )
     spent: dict[str, float] = defaultdict(float)
     saved = routing._ops
@@ -144,13 +149,17 @@ def compare(a: RunResult, b: RunResult) -> dict[str, object]:
     }
 
 
+def _summary(res: RunResult, key: str) -> object:
+    return to_dict(res)["summary"][key]
+
+
 def main(days: int = 20, rounds: int = 1) -> None:
     load = os.getloadavg()[0]
     print(f"label loops: {routing._ops.__file__}", flush=True)
     runs: dict[str, list[tuple[float, dict[str, float], RunResult]]] = {k: [] for k in CONFIGS}
     for _ in range(rounds):
-        for name, (solver, compiled) in CONFIGS.items():
-            cpu, spent, res = one_run(days, solver, compiled)
+        for name, (level0, compiled) in CONFIGS.items():
+            cpu, spent, res = one_run(days, level0, compiled)
             runs[name].append((cpu, spent, res))
             print(f"{name}: CPU {cpu:.1f} s, wall {res.timing.wall_s:.1f} s", flush=True)
     compile_s, cached_s = first_use()
@@ -162,10 +171,12 @@ def main(days: int = 20, rounds: int = 1) -> None:
         "",
         f"The `paper` preset, {days} days, P_E 0.95, traces recorded; the default (batch OCP "
         "on IPOPT, the router's label loops compiled), the same with the label loops "
-        "interpreted, and the batch OCP on fatrop, alternately in one process, "
-        f"{rounds} round(s) each; the table shows each one's lowest CPU time. *Batch NLP "
-        "solver* = CPU inside the IPOPT or fatrop call; *LMPC QP* = CPU inside the LMPC's "
-        "fused linearisation + qpOASES call; Level 1 = SA1/DM1 (mostly the exact router); "
+        "interpreted, the batch OCP on fatrop, fatrop with DM0's plan cache "
+        '(`batch_cache`), and those with the LMPC\'s QP on DAQP (`qp_solver = "daqp"`), '
+        f"alternately in one process, {rounds} round(s) each; the table shows each one's "
+        "lowest CPU time. *Batch NLP solver* = CPU inside the IPOPT or fatrop call; *LMPC "
+        "QP* = CPU inside the LMPC's SQP iterations (linearisation and QP: qpOASES's fused "
+        "call, or DAQP with its glue); Level 1 = SA1/DM1 (mostly the exact router); "
         "*rest* = everything else (the Python of the Level 0 step, the plant, SimPy, "
         f"recording). Target of issue 19: ≤ {TARGET_S:g} s per run. 1-minute load average "
         f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} "
@@ -176,7 +187,7 @@ def main(days: int = 20, rounds: int = 1) -> None:
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, (cpu, spent, res) in best.items():
-        nlp, qp = spent.get("batch NLP solver", 0.0), spent.get("LMPC QP (lin + qpOASES)", 0.0)
+        nlp, qp = spent.get("batch NLP solver", 0.0), spent.get(QP, 0.0)
         l1 = res.timing.level1_s * cpu / res.timing.wall_s  # wall share → CPU seconds
         rest = cpu - nlp - qp - l1
         lines.append(
@@ -191,7 +202,10 @@ def main(days: int = 20, rounds: int = 1) -> None:
         other = best[name]
         lines.append(
             f"- CPU ratio {name} / default: {other[0] / base[0]:.2f}; its results against the "
-            "default's: " + "; ".join(f"{k}: {v}" for k, v in compare(base[2], other[2]).items())
+            "default's: "
+            + "; ".join(f"{k}: {v}" for k, v in compare(base[2], other[2]).items())
+            + f"; batch plans from the cache: {_summary(other[2], 'batch_cached_traversals')}"
+            + f"; QPs on qpOASES after DAQP failed: {_summary(other[2], 'qp_fallbacks')}"
         )
     lines += [
         f"- Label loops' first use (planners/native.py): a process importing the router into "
