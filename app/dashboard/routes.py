@@ -9,6 +9,7 @@ versioned URL that browsers may cache for good.
 from __future__ import annotations
 
 import gzip
+import os
 from functools import cache
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import plotly
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.types import Scope
 
 STATIC = Path(__file__).with_name("static")
 PLOTLY_JS = Path(plotly.__file__).with_name("package_data") / "plotly.min.js"
@@ -48,7 +50,25 @@ def plotly_js(request: Request) -> Response:
     return FileResponse(PLOTLY_JS, media_type="text/javascript", headers=headers)
 
 
+class _Static(StaticFiles):
+    """The page's assets. A module script runs only if it is served with a JavaScript type,
+    and ``mimetypes`` reads the host's tables (a Windows registry may map ``.js`` to
+    ``text/plain``): ``.js`` goes out as ``text/javascript`` whatever the host says."""
+
+    def file_response(
+        self,
+        full_path: str | os.PathLike[str],
+        stat_result: os.stat_result,
+        scope: Scope,
+        status_code: int = 200,
+    ) -> Response:
+        response = super().file_response(full_path, stat_result, scope, status_code)
+        if isinstance(response, FileResponse) and os.fspath(full_path).endswith(".js"):
+            response.headers["content-type"] = "text/javascript; charset=utf-8"
+        return response
+
+
 def mount(app: FastAPI) -> None:
     """Add the page at ``/`` and its assets under ``/dashboard/`` to the service's app."""
     app.include_router(router)
-    app.mount("/dashboard/static", StaticFiles(directory=STATIC), name="dashboard-static")
+    app.mount("/dashboard/static", _Static(directory=STATIC), name="dashboard-static")
