@@ -1,9 +1,10 @@
 """Serve the dashboard page, its static assets and plotly.js from the installed plotly package.
 
-The page is plain HTML + one JS module that talks to ``/api/v1`` only; nothing here reads the
-database. plotly.min.js ships in the plotly wheel's package data, so the dashboard needs no
-front-end build or vendored copy; it is served gzip-compressed (≈ 4.8 MB → 1.4 MB) under a
-versioned URL that browsers may cache for good.
+The page is plain HTML + ES modules (``static/dashboard.js`` and ``static/js/``, no build step)
+that talk to ``/api/v1`` only; nothing here reads the database. plotly.min.js ships in the
+plotly wheel's package data, so the dashboard needs no front-end build or vendored copy; it is
+served gzip-compressed (≈ 4.8 MB → 1.4 MB) under a versioned URL that browsers may cache for
+good.
 """
 
 from __future__ import annotations
