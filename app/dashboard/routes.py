@@ -27,8 +27,18 @@ PLOTLY_URL = f"/dashboard/vendor/plotly-{plotly.__version__}.min.js"
 router = APIRouter(include_in_schema=False)
 
 
+def _preloads() -> str:
+    """A ``modulepreload`` link per ES module under ``static/js/``: the browser fetches them
+    beside the entry instead of one level of imports after another."""
+    return "\n  ".join(
+        f'<link rel="modulepreload" href="/dashboard/static/{p.relative_to(STATIC).as_posix()}">'
+        for p in sorted((STATIC / "js").rglob("*.js"))
+    )
+
+
 def _index() -> str:  # read per request (a few kB): edits show without a restart
-    return (STATIC / "index.html").read_text().replace("{{PLOTLY_URL}}", PLOTLY_URL)
+    page = (STATIC / "index.html").read_text()
+    return page.replace("{{PLOTLY_URL}}", PLOTLY_URL).replace("{{MODULE_PRELOADS}}", _preloads())
 
 
 @cache

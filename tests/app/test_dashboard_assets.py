@@ -67,6 +67,10 @@ def test_the_page_loads_only_same_origin_scripts_its_entry_a_module(client) -> N
     assert entry["src"] == ENTRY
     links = [a["href"] for t, a in html.tags if t == "link" and a.get("href")]
     assert all(same_origin(h) or h.startswith("data:") for h in links), links
+    # every module is preloaded beside the entry (not found one import level after another)
+    preloads = {a["href"] for t, a in html.tags if t == "link" and a.get("rel") == "modulepreload"}
+    files = {"/dashboard/static/" + p.relative_to(STATIC).as_posix() for p in STATIC.rglob("*.js")}
+    assert preloads == files - {ENTRY}
 
 
 def test_every_module_is_served_as_javascript_from_the_static_folder(client) -> None:
