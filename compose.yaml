@@ -58,7 +58,7 @@ services:
     entrypoint: ["dask"]
     command: ["worker", "tcp://scheduler:8786", "--nthreads", "1", "--nworkers", "1"]
     environment:
-      <<: *database-url
+      # no database URL: each run's task brings the API's (postgres resolves on both)
       # Dask's statistical profiler samples the running task every 10 ms: 13-25 % of a run
       # (hierctl also stops it on the workers it connects to; this never starts it)
       DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED: "False"

@@ -1,16 +1,15 @@
 """The FastAPI application: routes under /api/v1, OpenAPI at /docs.
 
-On start it upgrades the database (Alembic), connects to the Dask scheduler given by
-``HIERCTL_SCHEDULER`` or starts an embedded ``LocalCluster``, and starts the run supervisor
-(app/supervisor.py), which adopts the runs of the database: queued runs start, runs whose worker
-was lost resume. On shutdown an embedded cluster stops with the server and its runs become
-interrupted (resumable); with an external scheduler they run on, and a server started later
-shows their progress.
+On start it opens the service of its settings (app/bootstrap.py): upgrades the database
+(Alembic), connects to the Dask scheduler of ``settings.scheduler`` or starts an embedded
+``LocalCluster``, and starts the run supervisor (app/supervisor.py), which adopts the runs
+of the database: queued runs start, runs whose worker was lost resume. On shutdown an
+embedded cluster stops with the server and its runs become interrupted (resumable); with an
+external scheduler they run on, and a server started later shows their progress.
 """
 
 from __future__ import annotations
 
-import logging
 from collections.abc import AsyncIterator
 from contextlib import ExitStack, asynccontextmanager
 
@@ -34,51 +33,36 @@ from app.api.routes import (
     worlds,
 )
 from app.body_limit import BodyLimit
-from app.cluster import connect
-from app.db.migrate import upgrade
-from app.db.session import make_engine, make_session_factory
+from app.bootstrap import ServiceSettings, open_service
 from app.plan_worker import PlanPool
 from app.settings import Settings
-from app.supervisor import Supervisor
 
 API_PREFIX = "/api/v1"
-log = logging.getLogger("hierctl.api")
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    settings = settings or Settings()
-    url = settings.url()
+def create_app(settings: Settings) -> FastAPI:
+    """The application on ``settings`` as given (``hierctl serve`` builds them from its
+    options; :func:`default_app` from the ``HIERCTL_*`` variables)."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        if settings.startup_tasks:
-            upgrade(url)
-        db = make_engine(url, settings.sqlite_busy_timeout_ms)
-        app.state.session_factory = factory = make_session_factory(db)
         stack = ExitStack()
         # in a thread: distributed's synchronous API runs its own event loop, not uvicorn's
-        client = await run_in_threadpool(
-            stack.enter_context,
-            connect(settings.scheduler, settings.run_workers, settings.run_worker_nice),
+        service = await run_in_threadpool(
+            stack.enter_context, open_service(ServiceSettings(settings))
         )
-        app.state.supervisor = supervisor = Supervisor(
-            client, factory, url, settings, scheduler=settings.scheduler
-        )
-        supervisor.start()
-        app.state.plan_pool = plans = PlanPool(settings)
-        await run_in_threadpool(plans.start)
-        plans.stop_on_signals()  # a SIGTERM stops the plans, not only new requests
+        app.state.session_factory = service.database.factory
+        app.state.supervisor = service.supervisor
         try:
-            yield
+            app.state.plan_pool = plans = PlanPool(settings)
+            await run_in_threadpool(plans.start)
+            plans.stop_on_signals()  # a SIGTERM stops the plans, not only new requests
+            try:
+                yield
+            finally:
+                plans.stop_all()
         finally:
-            plans.stop_all()
-            supervisor.stop()
-            if not settings.scheduler:  # the embedded workers stop with us
-                stopped = supervisor.interrupt_submitted()
-                if stopped:
-                    log.warning("runs %s: interrupted by the shutdown", stopped)
             await run_in_threadpool(stack.close)
-            db.dispose()
 
     app = FastAPI(
         title="hierctl",
@@ -109,3 +93,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return {"status": "ok"}
 
     return app
+
+
+def default_app() -> FastAPI:
+    """The application on the settings of the ``HIERCTL_*`` variables
+    (``uvicorn app.main:default_app --factory``, or ``uvicorn app.main:app``)."""
+    return create_app(Settings())
+
+
+def __getattr__(name: str) -> FastAPI:
+    """``app.main:app``, built when first asked for (importing the module reads nothing)."""
+    if name == "app":
+        return default_app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,8 +21,9 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import timedelta
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from sqlalchemy import delete, select, update
 from sqlalchemy.exc import OperationalError
@@ -39,6 +40,9 @@ from app.status import RunStatus
 from sim.config import RunConfig
 from sim.engine import Engine
 from sim.quality import day_quality_of
+
+if TYPE_CHECKING:
+    from app.settings import Settings
 
 LEASE_S = 30.0  # a lease not renewed for this long has expired: its worker is taken for lost
 ATTEMPTS = 3  # claims of one run per queueing: a run that loses its worker more often fails
@@ -185,24 +189,38 @@ def acquire(
         time.sleep(min(lease_s + 1.0, max(0.1, wait)))
 
 
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What a run's task needs of the service, handed to it with the task and used as given
+    (no variable of the worker's environment overrides it): the database and the lease's
+    terms."""
+
+    database_url: str
+    lease_s: float = LEASE_S
+    busy_timeout_ms: int = 30_000
+    attempts: int = ATTEMPTS
+
+    @classmethod
+    def of(cls, settings: Settings, database_url: str) -> WorkerConfig:
+        """The server's settings for its tasks, on the database at ``database_url``."""
+        return cls(
+            database_url,
+            lease_s=settings.lease_s,
+            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+            attempts=settings.run_attempts,
+        )
+
+
 def execute_run(
     run_id: int,
-    url: str | None = None,
+    config: WorkerConfig,
     generation: int | None = None,
     attempt: int | None = None,
-    lease_s: float = LEASE_S,
-    busy_timeout_ms: int = 30_000,
-    attempts: int = ATTEMPTS,
 ) -> str:
-    """Run (or resume) run ``run_id`` to its last day; returns what the task did.
-
-    The database is the worker's ``HIERCTL_DATABASE_URL`` if set (a worker on another
-    machine may reach it by another name), else ``url``.
-    """
-    url = os.environ.get("HIERCTL_DATABASE_URL") or url
-    if not url:
-        raise RuntimeError("no database: set HIERCTL_DATABASE_URL on the Dask workers")
-    db = make_engine(url, busy_timeout_ms)
+    """Run (or resume) run ``run_id`` to its last day on ``config``'s database; returns what
+    the task did."""
+    lease_s, attempts = config.lease_s, config.attempts
+    db = make_engine(config.database_url, config.busy_timeout_ms)
     factory = make_session_factory(db)
     claim = str(uuid.uuid4())
     try:

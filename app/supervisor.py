@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
 from app.lifecycle import ACTIVE, lease_expired, transition
-from app.runner import execute_run
+from app.runner import WorkerConfig, execute_run
 from app.status import RunStatus
 
 if TYPE_CHECKING:
@@ -43,18 +43,17 @@ class Supervisor:
         self,
         client: Client,
         factory: sessionmaker[Session],
-        url: str,
+        worker: WorkerConfig,
         settings: Settings,
         *,
         watch_s: float = 2.0,
         runs: frozenset[int] | None = None,
         scheduler: str | None = None,
     ) -> None:
-        self.client, self.factory, self.url = client, factory, url
+        self.client, self.factory, self.worker = client, factory, worker  # worker: each task's
         self.scheduler = scheduler  # reconnect to it if the client gave up on it
         self._own_client: Client | None = None
-        self.lease_s, self.day_timeout_s = settings.lease_s, settings.day_timeout_s
-        self.attempts, self.busy_timeout_ms = settings.run_attempts, settings.sqlite_busy_timeout_ms
+        self.day_timeout_s = settings.day_timeout_s
         self.watch_s, self.runs = watch_s, runs
         self.futures: dict[str, tuple[int, Future[str]]] = {}  # of execute_run
         self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
@@ -111,8 +110,8 @@ class Supervisor:
             if key in self.futures or not self.connected():
                 return
             future = self.client.submit(
-                execute_run, run_id, self.url, generation, attempt, self.lease_s,
-                self.busy_timeout_ms, self.attempts, key=key, pure=False, priority=priority,
+                execute_run, run_id, self.worker, generation, attempt,
+                key=key, pure=False, priority=priority,
             )  # fmt: skip
             fire_and_forget(future)
             self.futures[key] = (run_id, future)

@@ -36,7 +36,7 @@ from app.cluster import connect
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow
 from app.db.session import make_engine, make_session_factory
-from app.runner import execute_run
+from app.runner import WorkerConfig, execute_run
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings
@@ -124,9 +124,9 @@ def one_variant(variant: str, client: Client, tmp: Path, tag: str, days: int) ->
     url, (run_id,) = stored_runs(tmp, f"{variant}-{tag}", "paper", [0], days)
     t0 = time.perf_counter()
     if variant == "b":
-        status = execute_run(run_id, url)
+        status = execute_run(run_id, WorkerConfig(url))
     else:
-        status = client.submit(execute_run, run_id, url, pure=False).result()
+        status = client.submit(execute_run, run_id, WorkerConfig(url), pure=False).result()
     wall = time.perf_counter() - t0
     if status != "succeeded":
         raise RuntimeError(f"variant {variant}: execute_run returned {status!r}")
@@ -176,7 +176,9 @@ def throughput(tmp: Path, days: int, rounds: int, n_runs: int) -> dict:
                 client.gather([client.submit(_warm_up, workers=[a], pure=False) for a in addrs])
                 loads[workers].append(os.getloadavg()[0])
                 t0 = time.perf_counter()
-                futures = [client.submit(execute_run, rid, url, pure=False) for rid in ids]
+                futures = [
+                    client.submit(execute_run, rid, WorkerConfig(url), pure=False) for rid in ids
+                ]
                 statuses = client.gather(futures)
                 wall = time.perf_counter() - t0
             if any(s != "succeeded" for s in statuses):
@@ -305,9 +307,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if min(args.days, args.rounds, args.runs) < 1:
         ap.error("--days, --rounds and --runs must be ≥ 1")
-    # execute_run prefers the worker's HIERCTL_DATABASE_URL to its argument: the runs must
-    # go to the temp files (the spawned workers inherit this environment)
-    os.environ.pop("HIERCTL_DATABASE_URL", None)
     with tempfile.TemporaryDirectory(prefix="bench-cluster-") as tmp:
         part1 = overhead(Path(tmp), args.days, args.rounds)
         part2 = throughput(Path(tmp), args.days, args.rounds, args.runs)

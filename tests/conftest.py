@@ -24,6 +24,7 @@ _TOP_LEVEL = {
     "test_packaging.py": "packaging",
     "test_architecture_doc.py": "unit",
     "test_layering.py": "unit",
+    "test_environment.py": "unit",
 }
 
 

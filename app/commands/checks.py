@@ -7,10 +7,10 @@ simulation or server starts, so a typo never costs a computed result or shows a 
 from __future__ import annotations
 
 import os
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -52,19 +52,19 @@ def _setting_name(field: str, options: Collection[str]) -> str:
     return f"--{field.replace('_', '-')}" if field in options else f"HIERCTL_{field.upper()}"
 
 
-def load_settings(options: Collection[str] = ()) -> Settings:
-    """The service settings from ``HIERCTL_*``; a bad value names its option or variable.
-
-    ``options``: the fields the command line set (exported as variables before this call)."""
+def load_settings(given: Mapping[str, Any] | None = None) -> Settings:
+    """The service settings: the command line's ``given`` values (field → value) over the
+    ``HIERCTL_*`` variables; a bad value names its option or variable."""
     from pydantic import ValidationError
 
     from app.settings import Settings
 
+    given = dict(given or {})
     try:
-        return Settings()
+        return Settings(**given)
     except ValidationError as e:
         errors = [
-            f"{_setting_name(str(err['loc'][0]), options)}: {err['msg']} (got {err['input']!r})"
+            f"{_setting_name(str(err['loc'][0]), given)}: {err['msg']} (got {err['input']!r})"
             for err in e.errors()
         ]
         raise typer.BadParameter("; ".join(errors)) from None

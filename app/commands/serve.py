@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
-import os
+from contextlib import suppress
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
 
 from app.commands import checks
+
+if TYPE_CHECKING:
+    from fastapi import FastAPI
+
+    from app.settings import Settings
 
 LogLevel = Literal["critical", "error", "warning", "info", "debug", "trace"]  # uvicorn's
 
@@ -24,7 +30,7 @@ def serve(
         str | None,
         typer.Option(
             help="A Dask scheduler (tcp://HOST:8786) to run on instead of an embedded "
-            "cluster; its workers need HIERCTL_DATABASE_URL."
+            "cluster; its workers reach the database at the server's URL."
         ),
     ] = None,
     database_url: Annotated[
@@ -38,17 +44,13 @@ def serve(
     ] = "info",
 ) -> None:
     """Start the API (OpenAPI at /docs); the database is upgraded first."""
-    # the options become HIERCTL_* variables so that every server process reads the same
     given = {
         "database_url": database_url,
         "data_dir": data_dir,
         "run_workers": run_workers,
         "scheduler": scheduler,
     }
-    for field, value in given.items():
-        if value is not None:
-            os.environ[f"HIERCTL_{field.upper()}"] = str(value)
-    options = {field for field, value in given.items() if value is not None}
+    options = {field: value for field, value in given.items() if value is not None}
     # settings, URL and database checked here: a bad one is a message, not a traceback from
     # inside uvicorn's start-up
     settings = checks.load_settings(options)
@@ -67,7 +69,7 @@ def serve(
             from app.db.migrate import upgrade
 
             upgrade(url)
-            os.environ["HIERCTL_STARTUP_TASKS"] = "0"
+            settings = settings.model_copy(update={"startup_tasks": False})
     if settings.scheduler:
         _check_scheduler(settings.scheduler, "--scheduler" if scheduler else "HIERCTL_SCHEDULER")
     cluster = None
@@ -76,26 +78,54 @@ def serve(
         from app.cluster import embedded_cluster
 
         cluster = embedded_cluster(settings.run_workers, settings.run_worker_nice)
-        os.environ["HIERCTL_SCHEDULER"] = cluster.scheduler_address
-    import uvicorn
-
+        settings = settings.model_copy(update={"scheduler": cluster.scheduler_address})
     typer.echo(f"hierctl: http://{host}:{port}/docs  database {_safe(url)}", err=True)
     try:
-        uvicorn.run(
-            "app.main:create_app",
-            factory=True,
-            host=host,
-            port=port,
-            workers=workers,
-            log_level=log_level,
-            # then requests still in progress are cancelled (a plan's process is killed);
-            # uvicorn declares an int but passes it to asyncio.timeout, which takes seconds
-            # as a float (uvicorn/server.py): a fractional grace is honoured as given
-            timeout_graceful_shutdown=settings.shutdown_grace_s,  # type: ignore[arg-type]
-        )
+        _run_uvicorn(settings, host, port, workers, log_level)
     finally:
         if cluster is not None:
             cluster.close()
+
+
+@dataclass(frozen=True)
+class AppFactory:
+    """``create_app(settings)``, for uvicorn's ``factory``: cheap to unpickle in each server
+    process, as uvicorn's health check wants (its answers start only then, and importing
+    app.main takes seconds): app.main is imported when uvicorn calls the factory."""
+
+    settings: Settings
+
+    def __call__(self) -> FastAPI:
+        from app.main import create_app
+
+        return create_app(self.settings)
+
+
+def _run_uvicorn(settings: Settings, host: str, port: int, workers: int, log_level: str) -> None:
+    """uvicorn with every server process on ``settings`` as built here: the app is
+    ``create_app(settings)``, pickled into each process when there are several
+    (``uvicorn.run`` takes only an import string then, whose processes would read their
+    settings anew from the environment)."""
+    import uvicorn
+    from uvicorn.supervisors import Multiprocess
+
+    options: dict[str, Any] = {
+        "factory": True,
+        "host": host,
+        "port": port,
+        "log_level": log_level,
+        # then requests still in progress are cancelled (a plan's process is killed);
+        # uvicorn declares an int but passes it to asyncio.timeout, which takes seconds
+        # as a float (uvicorn/server.py): a fractional grace is honoured as given
+        "timeout_graceful_shutdown": settings.shutdown_grace_s,
+    }
+    app = AppFactory(settings)
+    if workers == 1:
+        uvicorn.run(app, **options)
+        return
+    config = uvicorn.Config(app, workers=workers, **options)
+    with suppress(KeyboardInterrupt):  # as uvicorn.run does with several processes
+        Multiprocess(config, sockets=[config.bind_socket()]).run()
 
 
 def _check_scheduler(address: str, option: str) -> None:

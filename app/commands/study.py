@@ -13,7 +13,7 @@ import csv
 import json
 import sys
 import time
-from contextlib import ExitStack, nullcontext
+from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -29,6 +29,7 @@ from sim.config_file import read_config_file
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session, sessionmaker
 
+    from app.bootstrap import Database
     from app.settings import Settings
 
 POLL_S = 1.0
@@ -110,7 +111,8 @@ def study(
         typer.Option(
             envvar="HIERCTL_SCHEDULER",
             help="Run on this Dask scheduler (tcp://HOST:8786; its workers need hierctl and "
-            "HIERCTL_DATABASE_URL) instead of an embedded cluster of --jobs processes.",
+            "to reach the database at its URL) instead of an embedded cluster of --jobs "
+            "processes.",
         ),
     ] = None,
     database_url: Annotated[
@@ -120,8 +122,6 @@ def study(
     """Every (seed, P_E, replan) run as one task; rates with 95 % intervals, paired tests,
     figures. Resumable: the same command skips what is stored. `hierctl study compare A B`
     tests two studies for equivalence."""
-    import os
-
     if ctx.invoked_subcommand is not None:
         return
     if seeds is None:
@@ -137,50 +137,44 @@ def study(
         conditioned=conditioned,
         max_fail_rate=max_fail_rate,
     )
-    saved = os.environ.get("HIERCTL_DATABASE_URL")
-    if database_url is not None:  # for the settings and the embedded workers it starts
-        os.environ["HIERCTL_DATABASE_URL"] = database_url
-    try:
-        _study(req, database_url is not None, out, scheduler, jobs)
-    finally:
-        if database_url is not None:  # as it was: this may run inside a longer process
-            if saved is None:
-                del os.environ["HIERCTL_DATABASE_URL"]
-            else:
-                os.environ["HIERCTL_DATABASE_URL"] = saved
+    given = {} if database_url is None else {"database_url": database_url}
+    settings = checks.load_settings(given)
+    # the server's cap on a study's runs guards a shared service; this is the user's own.
+    # The study's cluster: --scheduler, else an embedded one of --jobs processes; its
+    # database is upgraded first, whatever HIERCTL_STARTUP_TASKS says
+    settings = settings.model_copy(
+        update={
+            "max_study_runs": 10**6,
+            "scheduler": scheduler,
+            "run_workers": jobs,
+            "startup_tasks": True,
+        }
+    )
+    _study(req, settings, given, out)
 
 
-def _study(req: StudyCreate, url_given: bool, out: Path, scheduler: str | None, jobs: int) -> None:
-    options = {"database_url"} if url_given else set()
-    settings = checks.load_settings(options)
-    url = checks.database_url(settings, options)
+def _study(req: StudyCreate, settings: Settings, given: dict[str, str], out: Path) -> None:
+    url = checks.database_url(settings, given)
     output_dir(out)  # before any run: a bad --out must not cost them
-    from app.db.migrate import upgrade
-    from app.db.session import make_engine, make_session_factory
+    from app.bootstrap import open_database
     from app.errors import InvalidInput
     from app.studies import create_study, resume_study, run_ids
 
-    with checks.database_errors(url):
-        upgrade(url)
-    engine = make_engine(url, settings.sqlite_busy_timeout_ms)
-    factory = make_session_factory(engine)
-    # the server's cap on a study's runs guards a shared service; this is the user's own
-    settings = settings.model_copy(update={"max_study_runs": 10**6})
-    try:
-        with factory.begin() as s:
-            row, new = create_study(s, req, settings)
-            resumed = [] if new else resume_study(s, row.id)
-            study_id, ids = row.id, run_ids(s, row.id)
-    except InvalidInput as e:
-        option = {"preset": "--preset"}.get(e.field or "", "--config")
-        raise bad(option, f"{e.field}: {e}" if e.field else str(e)) from None
-    how = "new" if new else f"stored; {len(resumed)} runs resumed"
-    typer.echo(f"study {study_id} ({how}): {len(ids)} runs, database {_shown(url)}")
-    try:
-        workers = _execute(factory, url, settings, study_id, ids, scheduler, jobs)
-        _report(factory, study_id, req.max_fail_rate, out, workers)
-    finally:
-        engine.dispose()
+    with ExitStack() as stack:
+        with checks.database_errors(url):
+            db = stack.enter_context(open_database(settings))
+        try:
+            with db.factory.begin() as s:
+                row, new = create_study(s, req, settings)
+                resumed = [] if new else resume_study(s, row.id)
+                study_id, ids = row.id, run_ids(s, row.id)
+        except InvalidInput as e:
+            option = {"preset": "--preset"}.get(e.field or "", "--config")
+            raise bad(option, f"{e.field}: {e}" if e.field else str(e)) from None
+        how = "new" if new else f"stored; {len(resumed)} runs resumed"
+        typer.echo(f"study {study_id} ({how}): {len(ids)} runs, database {_shown(url)}")
+        workers = _execute(db, settings, study_id, ids)
+        _report(db.factory, study_id, req.max_fail_rate, out, workers)
 
 
 def _shown(url: str) -> str:
@@ -189,53 +183,36 @@ def _shown(url: str) -> str:
     return make_url(url).render_as_string(hide_password=True)
 
 
-def _execute(
-    factory: sessionmaker[Session],
-    url: str,
-    settings: Settings,
-    study_id: int,
-    ids: list[int],
-    scheduler: str | None,
-    jobs: int,
-) -> int | None:
+def _execute(db: Database, settings: Settings, study_id: int, ids: list[int]) -> int | None:
     """Supervise the study's runs on the cluster until none is active; a progress line.
     The cluster's workers (None: nothing was left to run)."""
-    from app.batch import ctrl_c_for_us_only, kill_embedded_workers
-    from app.cluster import CONNECT_TIMEOUT, SchedulerUnreachable, connect
+    from app.batch import kill_embedded_workers
+    from app.bootstrap import ServiceSettings, open_service
+    from app.cluster import SchedulerUnreachable
     from app.studies import get_study, study_out
-    from app.supervisor import Supervisor
 
-    with factory() as s:
+    with db.factory() as s:
         p = study_out(s, get_study(s, study_id), with_stats=False).progress
     if p.runs_active == 0:
         return None
+    config = ServiceSettings(settings, watch_s=POLL_S, runs=frozenset(ids), first_tick=True)
     with ExitStack() as stack:
         try:
-            with nullcontext() if scheduler else ctrl_c_for_us_only():
-                client = stack.enter_context(
-                    connect(scheduler, jobs, settings.run_worker_nice, timeout=CONNECT_TIMEOUT)
-                )
-        except (OSError, ValueError) as e:
-            if not scheduler:
-                raise
-            reason = SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}")
-            raise bad("--scheduler", str(reason)) from None
-        supervisor = Supervisor(
-            client, factory, url, settings, watch_s=POLL_S, runs=frozenset(ids), scheduler=scheduler
-        )
-        supervisor.tick()
-        supervisor.start()
+            service = stack.enter_context(open_service(config, db))
+        except SchedulerUnreachable as e:
+            raise bad("--scheduler", str(e)) from None
+        supervisor, client = service.supervisor, service.client
         try:
-            _follow(factory, study_id, p.days_done)
+            _follow(db.factory, study_id, p.days_done)
         except KeyboardInterrupt:
             supervisor.stop()
-            if not scheduler:
+            if not settings.scheduler:
                 supervisor.interrupt_submitted()
                 kill_embedded_workers(client)
             else:
                 from app.studies import cancel_study
 
-                with factory.begin() as s:
+                with db.factory.begin() as s:
                     cancel_study(s, study_id)
             typer.echo("\ninterrupted: the same command resumes the study from its stored days")
             raise typer.Exit(130) from None

@@ -90,3 +90,69 @@ def test_db_current_reports_a_missing_database_without_creating_it(tmp_path: Pat
     assert r.exit_code == 2, r.output
     assert f"no database at {data / 'hierctl.db'}" in said(r.output)
     assert not data.exists()
+
+
+def _hierctl_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k.startswith("HIERCTL_")}
+
+
+def test_serve_hands_its_options_to_the_app_as_settings(tmp_path: Path, monkeypatch) -> None:
+    """The options become one Settings object that every server process gets (pickled into
+    each of several), not variables of the environment; with several processes the database
+    is upgraded once, here, and one embedded cluster serves them all."""
+    import pickle
+
+    from app import cluster
+    from app.commands import serve
+
+    for k in _hierctl_env():
+        monkeypatch.delenv(k)
+    monkeypatch.setenv("HIERCTL_LEASE_S", "7")  # a variable the options leave alone
+    got: list[tuple] = []
+    monkeypatch.setattr(serve, "_run_uvicorn", lambda settings, *a: got.append((settings, a)))
+
+    class FakeCluster:
+        scheduler_address = "tcp://127.0.0.1:1"
+        closed = False
+
+        def close(self) -> None:
+            self.closed = True
+
+    fake = FakeCluster()
+    monkeypatch.setattr(cluster, "embedded_cluster", lambda workers, nice: fake)
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    args = ["serve", "--database-url", url, "--run-workers", "3", "--port", "0"]
+    r = runner.invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(cli, [*args, "--workers", "2", "--data-dir", str(tmp_path / "d")])
+    assert r.exit_code == 0, r.output
+    (one, a1), (two, a2) = got
+    assert (one.database_url, one.run_workers, one.lease_s, one.scheduler) == (url, 3, 7.0, None)
+    assert one.startup_tasks and a1 == ("127.0.0.1", 0, 1, "info")
+    assert (two.database_url, two.data_dir, two.run_workers) == (url, tmp_path / "d", 3)
+    assert two.scheduler == fake.scheduler_address and not two.startup_tasks and fake.closed
+    assert a2[2] == 2
+    assert (tmp_path / "h.db").exists()  # upgraded once by the command itself
+    assert _hierctl_env() == {"HIERCTL_LEASE_S": "7"}  # nothing written
+    factory = pickle.loads(pickle.dumps(serve.AppFactory(two)))  # what each process gets
+    assert factory.settings == two
+
+
+def test_serve_with_two_server_processes_answers_on_its_settings(tmp_path: Path) -> None:
+    """``--workers 2``: two uvicorn processes made from the pickled settings, on the
+    database the command was given (not the environment's) and on one embedded cluster."""
+    from tests.app.conftest import Server
+
+    url = f"sqlite:///{tmp_path / 'given.db'}"
+    srv = Server(tmp_path, run_workers=1, database_url=url, extra_args=["--workers", "2"],
+                 env={"HIERCTL_DATABASE_URL": f"sqlite:///{tmp_path / 'env.db'}"})  # fmt: skip
+    srv.start()
+    try:
+        with srv.client() as c:
+            r = c.post("/runs", json={"preset": "small", "days": 1})
+            assert r.status_code == 202, r.text
+            run_id = r.json()["id"]
+        assert srv.query("SELECT id FROM runs") == [(run_id,)]
+    finally:
+        srv.stop()
+    assert not (tmp_path / "env.db").exists()

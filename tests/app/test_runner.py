@@ -15,7 +15,7 @@ from app import faults
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
-from app.runner import execute_run
+from app.runner import WorkerConfig, execute_run
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings
@@ -54,14 +54,25 @@ def _days(factory, run_id: int) -> list[int]:
 def test_a_queued_run_executes_and_releases_its_lease(db) -> None:
     url, factory = db
     run_id = _queue(factory, 2)
-    assert execute_run(run_id, url, generation=0, attempt=0) == "succeeded"
+    assert execute_run(run_id, WorkerConfig(url), generation=0, attempt=0) == "succeeded"
     run = _run(factory, run_id)
     assert (run.status, run.days_done, run.attempt) == ("succeeded", 2, 1)
     assert run.claim is None and run.lease_expires_at is None
     assert _days(factory, run_id) == [1, 2]
     # the same task again (Dask may re-run one): nothing to do, nothing written twice
-    assert execute_run(run_id, url, generation=0, attempt=0) == "skipped"
+    assert execute_run(run_id, WorkerConfig(url), generation=0, attempt=0) == "skipped"
     assert _days(factory, run_id) == [1, 2]
+
+
+def test_the_task_uses_its_worker_config_as_given(db, tmp_path, monkeypatch) -> None:
+    """The database of the task's WorkerConfig, whatever the worker's environment says
+    (once HIERCTL_DATABASE_URL overrode the URL the server handed over)."""
+    url, factory = db
+    monkeypatch.setenv("HIERCTL_DATABASE_URL", f"sqlite:///{tmp_path / 'elsewhere.db'}")
+    run_id = _queue(factory, 1)
+    assert execute_run(run_id, WorkerConfig(url), generation=0, attempt=0) == "succeeded"
+    assert _run(factory, run_id).status == "succeeded"
+    assert not (tmp_path / "elsewhere.db").exists()
 
 
 def test_a_run_whose_lease_expired_is_taken_over(db) -> None:
@@ -72,7 +83,9 @@ def test_a_run_whose_lease_expired_is_taken_over(db) -> None:
     soon = utcnow() + timedelta(seconds=1.5)
     run_id = _queue(factory, 2, status="running", claim="dead", attempt=1, lease_expires_at=soon)
     t0 = time.monotonic()
-    assert execute_run(run_id, url, generation=0, attempt=0, lease_s=3.0) == "succeeded"
+    assert (
+        execute_run(run_id, WorkerConfig(url, lease_s=3.0), generation=0, attempt=0) == "succeeded"
+    )
     assert time.monotonic() - t0 > 1.0  # it waited for the lease
     run = _run(factory, run_id)
     assert (run.status, run.attempt, run.days_done) == ("succeeded", 2, 2)
@@ -96,7 +109,10 @@ def test_a_run_held_by_a_live_worker_is_left_to_it(db) -> None:
     holder = threading.Thread(target=renew)
     holder.start()
     try:
-        assert execute_run(run_id, url, generation=0, attempt=0, lease_s=1.0) == "skipped"
+        assert (
+            execute_run(run_id, WorkerConfig(url, lease_s=1.0), generation=0, attempt=0)
+            == "skipped"
+        )
     finally:
         done.set()
         holder.join()
@@ -108,7 +124,7 @@ def test_a_run_that_loses_its_worker_too_often_fails(db) -> None:
     url, factory = db
     run_id = _queue(factory, 2, status="running", claim="dead", attempt=3,
                     lease_expires_at=utcnow() - timedelta(seconds=1))  # fmt: skip
-    assert execute_run(run_id, url, generation=0, attempt=2, attempts=3) == "skipped"
+    assert execute_run(run_id, WorkerConfig(url, attempts=3), generation=0, attempt=2) == "skipped"
     run = _run(factory, run_id)
     assert run.status == "failed" and "lost 3 times" in run.error and "resume" in run.error
 
@@ -116,7 +132,7 @@ def test_a_run_that_loses_its_worker_too_often_fails(db) -> None:
 def test_a_task_of_an_older_queueing_does_nothing(db) -> None:
     url, factory = db
     run_id = _queue(factory, 1, generation=2)
-    assert execute_run(run_id, url, generation=1, attempt=0) == "skipped"
+    assert execute_run(run_id, WorkerConfig(url), generation=1, attempt=0) == "skipped"
     assert _run(factory, run_id).status == "queued"
 
 
@@ -140,7 +156,9 @@ def test_a_task_whose_lease_is_taken_stops_without_writing(db) -> None:
     url, factory = db
     run_id = _queue(factory, 200)
     result: list[str] = []
-    task = threading.Thread(target=lambda: result.append(execute_run(run_id, url, 0, 0)))
+    task = threading.Thread(
+        target=lambda: result.append(execute_run(run_id, WorkerConfig(url), 0, 0))
+    )
     task.start()
     n_days = _steal_after_day_one(factory, run_id)
     task.join(timeout=120)
@@ -159,7 +177,8 @@ def test_a_paused_task_whose_lease_is_taken_stops_at_once(db, tmp_path, monkeypa
     run_id = _queue(factory, 3)
     result: list[str] = []
     task = threading.Thread(
-        target=lambda: result.append(execute_run(run_id, url, 0, 0, lease_s=600.0)), daemon=True
+        target=lambda: result.append(execute_run(run_id, WorkerConfig(url, lease_s=600.0), 0, 0)),
+        daemon=True,
     )
     task.start()
     try:
@@ -176,7 +195,9 @@ def test_cancel_is_honoured_at_the_next_day(db) -> None:
     url, factory = db
     run_id = _queue(factory, 200)
     result: list[str] = []
-    task = threading.Thread(target=lambda: result.append(execute_run(run_id, url, 0, 0)))
+    task = threading.Thread(
+        target=lambda: result.append(execute_run(run_id, WorkerConfig(url), 0, 0))
+    )
     task.start()
     while _run(factory, run_id).days_done < 1:
         time.sleep(0.05)
@@ -198,7 +219,9 @@ def test_a_locked_database_delays_the_days_and_loses_nothing(db, caplog) -> None
     run_id = _queue(factory, 8)
     result: list[str] = []
     task = threading.Thread(
-        target=lambda: result.append(execute_run(run_id, url, 0, 0, busy_timeout_ms=100))
+        target=lambda: result.append(
+            execute_run(run_id, WorkerConfig(url, busy_timeout_ms=100), 0, 0)
+        )
     )
     task.start()
     while _run(factory, run_id).days_done < 1:
@@ -230,7 +253,9 @@ def test_a_claim_waits_for_a_locked_database(db) -> None:
     lock.execute("BEGIN IMMEDIATE")
     result: list[str] = []
     task = threading.Thread(
-        target=lambda: result.append(execute_run(run_id, url, 0, 0, busy_timeout_ms=100))
+        target=lambda: result.append(
+            execute_run(run_id, WorkerConfig(url, busy_timeout_ms=100), 0, 0)
+        )
     )
     try:
         task.start()
@@ -250,13 +275,13 @@ def test_a_continuation_of_a_continuation_inherits_every_observation_once(db) ->
 
     url, factory = db
     a = _queue(factory, 1)
-    assert execute_run(a, url, generation=0, attempt=0) == "succeeded"
+    assert execute_run(a, WorkerConfig(url), generation=0, attempt=0) == "succeeded"
     ids = [a]
     for _ in range(2):
         with factory.begin() as s:
             body = RunCreate(continue_from=ids[-1], days=1)
             ids.append(create_run(s, body, Settings()).id)
-        assert execute_run(ids[-1], url, generation=0, attempt=0) == "succeeded"
+        assert execute_run(ids[-1], WorkerConfig(url), generation=0, attempt=0) == "succeeded"
 
     def rows(run_id: int) -> list[tuple]:
         with factory() as s:

@@ -11,7 +11,7 @@ from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, StudyRunRow
 from app.db.session import make_engine, make_session_factory
 from app.errors import Conflict, InvalidInput
-from app.runner import execute_run
+from app.runner import WorkerConfig, execute_run
 from app.schemas.studies import StudyCreate
 from app.settings import Settings
 from app.studies import (
@@ -120,7 +120,7 @@ def test_cancel_resume_and_delete_go_through_the_run_state_machine(factory) -> N
     # one run finishes for real, the others stay queued
     with f() as s:
         generation = s.get(RunRow, ids[0]).generation
-    assert execute_run(ids[0], url, generation=generation, attempt=0) == "succeeded"
+    assert execute_run(ids[0], WorkerConfig(url), generation=generation, attempt=0) == "succeeded"
     with pytest.raises(Conflict, match="3 active runs; cancel it first"), f.begin() as s:
         delete_study(s, sid)
     with f.begin() as s:
@@ -163,7 +163,7 @@ def test_statistics_are_computed_from_the_stored_days(factory) -> None:
     url, f = factory
     sid, _, ids = _create(f, seeds="0-1")
     for run_id in ids[:3]:
-        assert execute_run(run_id, url, generation=0, attempt=0) == "succeeded"
+        assert execute_run(run_id, WorkerConfig(url), generation=0, attempt=0) == "succeeded"
     with f() as s:
         stats = study_stats(s, _study(s, sid))
         table = study_table(s, sid)
@@ -182,6 +182,6 @@ def test_statistics_are_computed_from_the_stored_days(factory) -> None:
     for day, band in enumerate(cell["served_per_day"]):
         want = sum(served[r][day] for r in runs05) / len(runs05)
         assert band["mean"] == pytest.approx(want)
-    assert execute_run(ids[3], url, generation=0, attempt=0) == "succeeded"
+    assert execute_run(ids[3], WorkerConfig(url), generation=0, attempt=0) == "succeeded"
     with f() as s:
         assert study_stats(s, _study(s, sid))["complete"]

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from sqlalchemy import create_engine, text
@@ -88,6 +89,48 @@ def test_bad_input_is_a_message(tmp_path, monkeypatch) -> None:
         assert r.exit_code == 2, (extra, r.output)
         assert needle in r.output, (extra, r.output)
         assert "Traceback" not in r.output
+
+
+def test_a_study_hands_its_settings_to_the_service(tmp_path, monkeypatch) -> None:
+    """The options become the settings of the one bootstrap (app/bootstrap.py), on the
+    database opened for the study; the environment is neither read for the URL given nor
+    written."""
+    from app import bootstrap
+    from app.commands.study import POLL_S
+
+    for k in [k for k in os.environ if k.startswith("HIERCTL_")]:
+        monkeypatch.delenv(k)
+    elsewhere = f"sqlite:///{tmp_path / 'env.db'}"
+    monkeypatch.setenv("HIERCTL_DATABASE_URL", elsewhere)
+    monkeypatch.setenv("HIERCTL_STARTUP_TASKS", "0")  # a study upgrades its database anyway
+    seen: list[tuple] = []
+
+    class Opened(Exception):
+        pass
+
+    @contextmanager
+    def recording(config, database=None):
+        seen.append((config, database, dict(os.environ)))
+        raise Opened
+        yield
+
+    monkeypatch.setattr(bootstrap, "open_service", recording)
+    args = _args(tmp_path)
+    args[args.index("--jobs") + 1] = "3"
+    r = runner.invoke(cli, args)
+    assert isinstance(r.exception, Opened), r.output
+    ((config, database, env),) = seen
+    url = f"sqlite:///{tmp_path / 'h.db'}"
+    s = config.settings
+    assert (s.database_url, s.run_workers, s.scheduler, s.startup_tasks) == (url, 3, None, True)
+    assert s.max_study_runs == 10**6  # the user's own machine: no server cap
+    assert (config.runs, config.watch_s, config.first_tick) == (frozenset({1, 2, 3, 4}), POLL_S,
+                                                                True)  # fmt: skip
+    assert database.url == url and (tmp_path / "h.db").exists()
+    assert (
+        env["HIERCTL_DATABASE_URL"] == elsewhere and os.environ["HIERCTL_DATABASE_URL"] == elsewhere
+    )
+    assert not (tmp_path / "env.db").exists()
 
 
 def _stored(url: str) -> dict[int, list[tuple]]:
