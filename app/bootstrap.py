@@ -20,13 +20,13 @@ from distributed import Client
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from app import cluster
-from app.batch import ctrl_c_for_us_only
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_session_factory
-from app.runner import WorkerConfig
+from app.execution import cluster
+from app.execution.batch import ctrl_c_for_us_only
+from app.execution.runner import WorkerConfig
+from app.execution.supervisor import Supervisor
 from app.settings import Settings
-from app.supervisor import Supervisor
 
 log = logging.getLogger("hierctl.service")
 
@@ -80,7 +80,7 @@ def open_service(config: ServiceSettings, database: Database | None = None) -> I
     """The service of ``config``, closed in reverse on leaving; on ``database`` if given
     (left open: its opener closes it), else on its own :func:`open_database`.
 
-    Raises :class:`~app.cluster.SchedulerUnreachable` if ``settings.scheduler`` cannot be
+    Raises :class:`~app.execution.cluster.SchedulerUnreachable` if ``settings.scheduler`` cannot be
     reached within ``cluster.CONNECT_TIMEOUT``."""
     settings = config.settings
     scheduler = settings.scheduler

@@ -2,7 +2,7 @@
 
 On start it opens the service of its settings (app/bootstrap.py): upgrades the database
 (Alembic), connects to the Dask scheduler of ``settings.scheduler`` or starts an embedded
-``LocalCluster``, and starts the run supervisor (app/supervisor.py), which adopts the runs
+``LocalCluster``, and starts the run supervisor (app/execution/supervisor.py), which adopts the runs
 of the database: queued runs start, runs whose worker was lost resume. On shutdown an
 embedded cluster stops with the server and its runs become interrupted (resumable); with an
 external scheduler they run on, and a server started later shows their progress.

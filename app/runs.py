@@ -1,9 +1,10 @@
 """Run lifecycle on the database: create, extend, resume, cancel, delete, recover.
 
 No simulation happens here: these functions only change rows, each status change one
-transition of the state machine (app/lifecycle.py); the supervisor hands the runs that
-became ``queued`` to the cluster (app/cluster.py). Bad input raises :class:`app.errors.InvalidInput`
-naming the field, unknown ids :class:`NotFound`, conflicting actions :class:`Conflict`.
+transition of the state machine (app/execution/lifecycle.py); the supervisor hands the runs
+that became ``queued`` to the cluster (app/execution/cluster.py). Bad input raises
+:class:`app.errors.InvalidInput` naming the field, unknown ids :class:`NotFound`, conflicting
+actions :class:`Conflict`.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from app.db.models import (
     WorldRow,
 )
 from app.errors import Conflict, InvalidInput, NotFound, public_reason
-from app.lifecycle import ACTIVE, transition
+from app.execution.lifecycle import ACTIVE, transition
 from app.run_limits import check_run
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings

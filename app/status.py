@@ -1,4 +1,4 @@
-"""A run's status, declared once: the state machine (app/lifecycle.py), the API's schemas,
+"""A run's status, declared once: the state machine (app/execution/lifecycle.py), the API's schemas,
 the database's CHECK constraint (migration 0008) and docs/service.md's table all take it
 from here (tests/app/test_lifecycle.py holds the docs to it)."""
 

@@ -24,7 +24,7 @@ from sqlalchemy.orm import Session
 from app.db.models import DayRow, RunRow, StudyRow, StudyRunRow, VehicleDayRow
 from app.db.session import rowcount
 from app.errors import Conflict, InvalidInput, NotFound
-from app.lifecycle import ACTIVE, request_cancel, transition
+from app.execution.lifecycle import ACTIVE, request_cancel, transition
 from app.runs import apply_overrides, create_run, resume_run
 from app.schemas.runs import RunCreate
 from app.schemas.studies import StudyCell, StudyCreate, StudyOut, StudyProgress

@@ -32,11 +32,11 @@ from pathlib import Path
 from distributed import Client
 from sqlalchemy import select
 
-from app.cluster import connect
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow
 from app.db.session import make_engine, make_session_factory
-from app.runner import WorkerConfig, execute_run
+from app.execution.cluster import connect
+from app.execution.runner import WorkerConfig, execute_run
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings

@@ -3,8 +3,8 @@
 Run: .venv/bin/python -m bench.bench_store [DAYS]   (section `store`)
 
 A `paper` run (P_E 0.95, traces recorded) goes day by day through an ``Engine`` in this
-process, as ``app.runner`` drives it; after each day its rows (``store.store_day``: the day,
-vehicle-days, plans and stops, traces as one compressed npz blob per vehicle-day with the
+process, as ``app.execution.runner`` drives it; after each day its rows (``store.store_day``: the
+day, vehicle-days, plans and stops, traces as one compressed npz blob per vehicle-day with the
 traversals as JSON, edge observations and bounds, events, Level 0's record) are written in
 one transaction to a fresh SQLite file (WAL), as the runner does. Reported: the CPU of the
 days and of the writes, the store's share, and the bytes per day by table.
@@ -23,7 +23,7 @@ from app.db import store
 from app.db.migrate import upgrade
 from app.db.models import RunRow, WorldRow
 from app.db.session import make_engine, make_session_factory
-from app.history import day_bounds
+from app.execution.history import day_bounds
 from bench._report import machine_line, write_section
 from sim.engine import Engine
 from sim.presets import preset

@@ -4,7 +4,7 @@ Run: .venv/bin/python -m bench.bench_worker_malloc [DAYS] [ROUNDS] [--write]
 (``--write``: section `worker-malloc` of docs/benchmarks.md)
 
 Dask's nanny starts each worker with ``MALLOC_TRIM_THRESHOLD_=65536``, which also freezes
-glibc's mmap threshold at 128 KiB; ``app.cluster.connect`` raises both thresholds on every
+glibc's mmap threshold at 128 KiB; ``app.execution.cluster.connect`` raises both thresholds on every
 worker (``set_malloc_thresholds``). Here the same `paper` run (seed 0, P_E 0.95, no traces)
 executes as a Dask task on a fresh embedded cluster of one worker, alternately without and
 with that setting (each cluster warmed up by a 1-day run first). Per run: user and system
@@ -21,7 +21,7 @@ import sys
 
 from distributed import Client
 
-from app.cluster import MMAP_THRESHOLD, _MallocThresholds, embedded_cluster
+from app.execution.cluster import MMAP_THRESHOLD, _MallocThresholds, embedded_cluster
 from bench._report import machine_line, write_section
 
 VARIANTS = {"dask": "Dask's default (trim 64 KiB, mmap threshold frozen at 128 KiB)",

@@ -3,7 +3,7 @@
 The CLI builds ``Settings`` from its options and hands them on (app/bootstrap.py, the
 server processes, the run tasks' ``WorkerConfig``); the ``HIERCTL_*`` variables are only
 *read*, as the default source of settings (app/settings.py) and the tests' faults
-(app/faults.py). A write (``os.environ[k] = v``, ``del``, ``update``, ``setdefault``,
+(app/execution/faults.py). A write (``os.environ[k] = v``, ``del``, ``update``, ``setdefault``,
 ``pop``, ``clear``, ``putenv``, ``unsetenv``) would leak into every later command of the
 process and into the workers it spawns; this reads every module of ``app/`` and finds none.
 """

@@ -9,8 +9,8 @@ from fastapi import Path, Request
 from sqlalchemy.orm import Session
 
 from app.db.models import DB_INT_MAX
+from app.execution.supervisor import Supervisor
 from app.settings import Settings
-from app.supervisor import Supervisor
 
 # Ids and indices in paths: ≥ 0 and within what the database can hold (a larger one cannot
 # exist, and binding it would fail in the driver instead of giving a 404)

@@ -9,8 +9,6 @@ from typing import Annotated, Any
 
 import typer
 
-from app.batch import run_on_dask
-from app.cluster import SchedulerUnreachable
 from app.commands.checks import bad, output_dir
 from app.commands.progress import progress
 from app.commands.run import (
@@ -20,6 +18,8 @@ from app.commands.run import (
     run_with_progress,
     write_outputs,
 )
+from app.execution.batch import run_on_dask
+from app.execution.cluster import SchedulerUnreachable
 from app.seeds import parse_seeds as seeds_of
 from sim.config import RunConfig
 from sim.findings import CHECKS, MARKS, RunOutline, paper_findings

@@ -75,7 +75,7 @@ def serve(
     cluster = None
     if workers > 1 and not settings.scheduler:
         # one embedded cluster for all server processes: each would start its own otherwise
-        from app.cluster import embedded_cluster
+        from app.execution.cluster import embedded_cluster
 
         cluster = embedded_cluster(settings.run_workers, settings.run_worker_nice)
         settings = settings.model_copy(update={"scheduler": cluster.scheduler_address})

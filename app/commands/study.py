@@ -186,9 +186,9 @@ def _shown(url: str) -> str:
 def _execute(db: Database, settings: Settings, study_id: int, ids: list[int]) -> int | None:
     """Supervise the study's runs on the cluster until none is active; a progress line.
     The cluster's workers (None: nothing was left to run)."""
-    from app.batch import kill_embedded_workers
     from app.bootstrap import ServiceSettings, open_service
-    from app.cluster import SchedulerUnreachable
+    from app.execution.batch import kill_embedded_workers
+    from app.execution.cluster import SchedulerUnreachable
     from app.studies import get_study, study_out
 
     with db.factory() as s:

@@ -144,7 +144,7 @@ def server(
 ) -> Iterator[Server]:
     """One server per module and backend: SQLite in its data dir, or a fresh PostgreSQL
     database (skipped without one, see tests/db_backends.py). A module's ``SERVER_ENV`` is
-    added to its environment (e.g. ``HIERCTL_TEST_FAULT``, app/faults.py)."""
+    added to its environment (e.g. ``HIERCTL_TEST_FAULT``, app/execution/faults.py)."""
     backend = getattr(request, "param", "sqlite")
     data_dir = tmp_path_factory.mktemp("hierctl-data")
     with fresh_database(backend, data_dir) as url:

@@ -26,7 +26,7 @@ SMALL = {**TINY_RUN, "days": 3}
 # the storage round-trip may round.
 TOL = 1e-9
 LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
-# Runs of these seeds meet a fault on purpose (app/faults.py): the worker running seed 902
+# Runs of these seeds meet a fault on purpose (app/execution/faults.py): the worker running seed 902
 # dies after day 2, that of seed 903 after its start (a continuation's: after day 1); a run
 # of seed 904 pauses after day 1 until it is cancelled, so it is certainly still running
 CRASH_AFTER_DAY_2, CRASH_AT_START, PAUSED = 902, 903, 904
@@ -375,7 +375,7 @@ def test_a_crashed_server_loses_only_the_day_in_progress(tmp_path, reference) ->
 
 
 def test_a_dead_worker_costs_its_day_and_the_run_resumes_by_itself(server) -> None:
-    """The worker executing a run dies (SIGKILL, app/faults.py) after day 2: Dask runs its
+    """The worker executing a run dies (SIGKILL, app/execution/faults.py) after day 2: Dask runs its
     task again, which takes the run over once the dead worker's lease has expired, from the
     last stored day, and drives as the straight engine run does."""
     cfg = preset("small").with_overrides(seed=CRASH_AFTER_DAY_2, days=4, world=TINY_WORLD)
@@ -445,7 +445,8 @@ def test_a_locked_database_delays_runs_and_loses_nothing(tmp_path) -> None:
     import time
 
     db_path, go = tmp_path / "hierctl.db", tmp_path / "go"
-    # the run pauses after day 1 until `go` exists (app/faults.py): the lock is taken first
+    # the run pauses after day 1 until `go` exists (app/execution/faults.py): the lock is taken
+    # first
     env = {"HIERCTL_SQLITE_BUSY_TIMEOUT_MS": "300",
            "HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}@until={go}"}  # fmt: skip
     srv = Server(tmp_path, run_workers=1, env=env).start()
@@ -551,7 +552,7 @@ def test_racing_deletes_and_cancels_are_409s_and_404s_never_500s(server) -> None
             return list(pool.map(one, calls))
 
     with server.client() as c:
-        # paused after day 1 until cancelled (app/faults.py): running throughout the race
+        # paused after day 1 until cancelled (app/execution/faults.py): running throughout the race
         run_id = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running")
         path = f"/runs/{run_id}"
@@ -566,7 +567,8 @@ def test_racing_deletes_and_cancels_are_409s_and_404s_never_500s(server) -> None
 
 def test_cancel_and_delete(server) -> None:
     with server.client() as c:
-        # paused after day 1 until cancelled (app/faults.py): still running when it arrives;
+        # paused after day 1 until cancelled (app/execution/faults.py): still running when it
+        # arrives;
         # waited for at the pause itself (a cancel during day 1 may stop the run before it)
         run_id = c.post("/runs", json={**SMALL, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["status"] == "running" and r["progress"]["days_done"] == 1)

@@ -102,8 +102,8 @@ def test_serve_hands_its_options_to_the_app_as_settings(tmp_path: Path, monkeypa
     is upgraded once, here, and one embedded cluster serves them all."""
     import pickle
 
-    from app import cluster
     from app.commands import serve
+    from app.execution import cluster
 
     for k in _hierctl_env():
         monkeypatch.delenv(k)

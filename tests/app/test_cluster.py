@@ -27,8 +27,8 @@ from tests.db_backends import BACKENDS, fresh_database
 DASK = str(Path(sys.executable).with_name("dask"))
 LEASE = {"HIERCTL_LEASE_S": "3"}  # a lost worker's run resumes 3 s after its last renewal
 RUN = {"preset": "small", "seed": 3}
-# Faults on purpose (app/faults.py), given to the workers: run 1 of seed 3 loses its worker
-# after day 3; a run of seed 11 pauses after day 1 until the file `go` exists
+# Faults on purpose (app/execution/faults.py), given to the workers: run 1 of seed 3 loses its
+# worker after day 3; a run of seed 11 pauses after day 1 until the file `go` exists
 PAUSED = 11
 FAULTS = f"crash@day=3@seed=3@run=1,pause@day=1@seed={PAUSED}@until={{dir}}/go"
 
@@ -111,7 +111,7 @@ def _driven(c: httpx.Client, run_id: int) -> list[tuple[list[int], list[list[int
 
 
 def test_a_worker_killed_mid_run_costs_only_its_day(cluster) -> None:
-    """The worker executing a run dies (SIGKILL, app/faults.py) after day 3: Dask runs the
+    """The worker executing a run dies (SIGKILL, app/execution/faults.py) after day 3: Dask runs the
     task again, which takes the run over once the dead worker's lease expires and goes on
     from the last stored day. What it stores equals an uninterrupted run of the same seed on
     the other worker."""
@@ -167,7 +167,7 @@ def test_the_api_server_is_not_in_the_data_path(cluster) -> None:
 def test_a_run_whose_scheduler_stops_is_interrupted_and_resumes(cluster) -> None:
     dask, srv = cluster
     with srv.client() as c:
-        # paused after day 1 (app/faults.py): running when the scheduler stops
+        # paused after day 1 (app/execution/faults.py): running when the scheduler stops
         run_id = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
         wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1)
         dask.scheduler.send_signal(signal.SIGTERM)
@@ -270,7 +270,7 @@ def test_run_workers_reuse_freed_memory_instead_of_mapping_it_again() -> None:
     worker maps and unmaps every larger block again; connect() raises it on every worker."""
     from distributed import Client
 
-    from app.cluster import MMAP_THRESHOLD, connect, embedded_cluster
+    from app.execution.cluster import MMAP_THRESHOLD, connect, embedded_cluster
 
     assert MMAP_THRESHOLD > 1 << 20
     with embedded_cluster(1) as bare, Client(bare) as client:

@@ -35,7 +35,7 @@ CHROMIUM_ARGS = [
 # The page against one store: the browser tests check what the page shows; the store and
 # the API behind it are tested on SQLite and PostgreSQL by test_store, test_api and the rest.
 SERVER_BACKENDS = ["sqlite"]
-PAUSED = 904  # a run of this seed pauses after day 1 until cancelled (app/faults.py)
+PAUSED = 904  # a run of this seed pauses after day 1 until cancelled (app/execution/faults.py)
 SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
 SMALL = {**TINY_RUN, "days": 2}
 # P_E 0.2 learns bounds so tight that a vehicle fails within 4 days (same seed: same days)

@@ -19,7 +19,7 @@ from sim.study import StudyRun, analyse
 from tests.app.test_dashboard import TIMEOUT_MS, api, browser, open_page, page  # noqa: F401
 
 SERVER_BACKENDS = ["sqlite"]
-PAUSED = 5  # a run of this seed pauses after day 1 until cancelled (app/faults.py)
+PAUSED = 5  # a run of this seed pauses after day 1 until cancelled (app/execution/faults.py)
 SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
 CHARTS = ("study-fail-rate", "study-served", "study-first-failure")
 SPEC = {"preset": "small", "seeds": "0-1", "p_e": [0.5, 0.95], "replan": ["never"], "days": 2}

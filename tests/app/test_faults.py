@@ -1,11 +1,12 @@
-"""HIERCTL_TEST_FAULT (app/faults.py): its rules, and which gap between days each applies to."""
+"""HIERCTL_TEST_FAULT (app/execution/faults.py): its rules, and which gap between days each
+applies to."""
 
 from __future__ import annotations
 
 import pytest
 
-from app import faults
-from app.faults import Fault
+from app.execution import faults
+from app.execution.faults import Fault
 
 
 def test_rules_parse_with_their_optional_limits() -> None:

@@ -13,7 +13,7 @@ from app.db.migrate import upgrade
 from app.db.models import EventRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
 from app.errors import Conflict, NotFound
-from app.lifecycle import TRANSITIONS, request_cancel, transition
+from app.execution.lifecycle import TRANSITIONS, request_cancel, transition
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings

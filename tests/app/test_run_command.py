@@ -12,9 +12,9 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from app import cluster
 from app.cli import cli
 from app.commands.reproduce import parse_seeds
+from app.execution import cluster
 
 runner = CliRunner(env={"COLUMNS": "1000"})  # wide: rich wraps long paths mid-word
 

@@ -11,11 +11,11 @@ from datetime import timedelta
 import pytest
 from sqlalchemy import func, select, update
 
-from app import faults
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
-from app.runner import WorkerConfig, execute_run
+from app.execution import faults
+from app.execution.runner import WorkerConfig, execute_run
 from app.runs import create_run
 from app.schemas.runs import RunCreate
 from app.settings import Settings
@@ -168,8 +168,8 @@ def test_a_task_whose_lease_is_taken_stops_without_writing(db) -> None:
 
 
 def test_a_paused_task_whose_lease_is_taken_stops_at_once(db, tmp_path, monkeypatch) -> None:
-    """A test's pause between days (app/faults.py) ends with what ends the run: the run held
-    under another claim ends it at the next look, not at the lease's next renewal (a third
+    """A test's pause between days (app/execution/faults.py) ends with what ends the run: the run
+    held under another claim ends it at the next look, not at the lease's next renewal (a third
     of lease_s, here 200 s)."""
     url, factory = db
     go = tmp_path / "go"  # the pause's own way out, should this test fail

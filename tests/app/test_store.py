@@ -24,7 +24,7 @@ from app.db.models import (
     utcnow,
 )
 from app.db.session import make_engine, make_session_factory
-from app.history import day_bounds, restore_history
+from app.execution.history import day_bounds, restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
 from tests.db_backends import BACKENDS, fresh_database

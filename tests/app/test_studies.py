@@ -11,7 +11,7 @@ from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, StudyRunRow
 from app.db.session import make_engine, make_session_factory
 from app.errors import Conflict, InvalidInput
-from app.runner import WorkerConfig, execute_run
+from app.execution.runner import WorkerConfig, execute_run
 from app.schemas.studies import StudyCreate
 from app.settings import Settings
 from app.studies import (

@@ -67,7 +67,7 @@ def test_a_study_writes_its_table_statistics_and_figures(tmp_path) -> None:
 
 
 def test_bad_input_is_a_message(tmp_path, monkeypatch) -> None:
-    from app import cluster
+    from app.execution import cluster
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", "2s")
     cases = [

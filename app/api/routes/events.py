@@ -25,7 +25,7 @@ from app import runs as ops
 from app.api.deps import PathInt, get_settings
 from app.db.models import DB_INT_MAX, EventRow, RunRow
 from app.errors import InvalidInput, public_reason
-from app.lifecycle import ACTIVE
+from app.execution.lifecycle import ACTIVE
 from app.settings import Settings
 
 router = APIRouter(prefix="/runs", tags=["events"])

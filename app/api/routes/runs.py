@@ -10,11 +10,11 @@ from sqlalchemy.orm import Session
 from app import runs as ops
 from app.api.deps import PathInt, get_db, get_settings, get_supervisor
 from app.db.models import DB_INT_MAX
-from app.lifecycle import request_cancel
+from app.execution.lifecycle import request_cancel
+from app.execution.supervisor import Supervisor
 from app.schemas.runs import RunCreate, RunExtend, RunOut, RunPage
 from app.settings import Settings
 from app.status import RunStatus
-from app.supervisor import Supervisor
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 

@@ -1,7 +1,7 @@
 """The task that executes one stored run on a Dask worker: day by day, one commit per day.
 
 It takes the run's lease (``claim``, or ``take_over`` of a run whose lease expired: its last
-worker was lost), rebuilds the engine from the stored config and history (app/history.py),
+worker was lost), rebuilds the engine from the stored config and history (app/execution/history.py),
 and runs the remaining days. A thread renews the lease while a day runs. Each day is ONE
 transaction whose first statement proves the lease is still ours, so a task that lost its
 lease (its worker was taken for dead and the run resumed elsewhere) stops without writing:
@@ -29,13 +29,13 @@ from sqlalchemy import delete, select, update
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app import faults
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory, rowcount
 from app.errors import public_reason
-from app.history import day_bounds, level0_history, restore_history, start_bounds
-from app.lifecycle import lease_expired, transition
+from app.execution import faults
+from app.execution.history import day_bounds, level0_history, restore_history, start_bounds
+from app.execution.lifecycle import lease_expired, transition
 from app.status import RunStatus
 from sim.config import RunConfig
 from sim.engine import Engine
@@ -314,7 +314,7 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
         what = f"run {run_id}: {action}"
         _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
 
-    def released() -> bool:  # a test's pause (app.faults) ends with what ends the run:
+    def released() -> bool:  # a test's pause (app.execution.faults) ends with what ends the run:
         # a lost lease, a closing worker, a cancel (True) or a run no longer ours (None)
         if lease.lost.is_set() or _worker()[1]:
             return True

@@ -6,8 +6,8 @@ Every change of a run's status (by the API, the supervisor or the run's own task
 racing on one run cannot both win: the loser changes nothing and, from the API, gets a 409.
 
 ``claim`` and ``lease_expires_at`` are the run's lease: the task executing a run holds it
-under a fresh claim token and renews it while the day runs (app/runner.py); a lease not renewed
-in time has expired, and only then may another task take the run over.
+under a fresh claim token and renews it while the day runs (app/execution/runner.py); a lease
+not renewed in time has expired, and only then may another task take the run over.
 """
 
 from __future__ import annotations

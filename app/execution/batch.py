@@ -1,6 +1,6 @@
 """Plain engine calls as Dask tasks, for the CLI and the benchmarks (``reproduce --seeds``).
 
-Not the service's run lifecycle (runs stored in the database, app/supervisor.py): here a
+Not the service's run lifecycle (runs stored in the database, app/execution/supervisor.py): here a
 task's result comes back to the caller, and nothing is stored. Also the two things every
 command that starts an embedded cluster needs: a Ctrl-C that reaches only the command, and
 workers that stop at once when it leaves.
@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 
 from distributed import Client, Future, as_completed
 
-from app import cluster
+from app.execution import cluster
 
 R = TypeVar("R")
 

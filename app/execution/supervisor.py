@@ -14,8 +14,8 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
-from app.lifecycle import ACTIVE, lease_expired, transition
-from app.runner import WorkerConfig, execute_run
+from app.execution.lifecycle import ACTIVE, lease_expired, transition
+from app.execution.runner import WorkerConfig, execute_run
 from app.status import RunStatus
 
 if TYPE_CHECKING:
