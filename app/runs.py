@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import ValidationError
 from sqlalchemy import case, func, insert, literal, select, true
@@ -24,12 +24,12 @@ from app.db.models import (
     BigInt,
     DayRow,
     EdgeObservationRow,
-    EventRow,
     RunRow,
     WorldRow,
 )
 from app.errors import Conflict, InvalidInput, NotFound, public_reason
-from app.execution.lifecycle import ACTIVE, transition
+from app.execution import lifecycle
+from app.execution.lifecycle import ACTIVE
 from app.run_limits import check_run
 from app.schemas.runs import Progress, RunCreate, RunOut
 from app.settings import Settings
@@ -239,7 +239,6 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
     first = 1 if source is None else source.first_day + source.days_done
     run = RunRow(
         world_id=world.id,
-        status="queued",
         preset=name,
         seed=cfg.seed,
         p_e=cfg.p_e,
@@ -250,8 +249,7 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
         days_done=0,
         continue_from_id=None if source is None else source.id,
     )
-    session.add(run)
-    session.flush()
+    lifecycle.create_queued(session, run)  # the row and its "queued" event
     if source is not None:  # the source's observations, in one INSERT ... SELECT
         o = EdgeObservationRow
         copied = ("day", "vehicle", "i", "j", "from_node", "to_node", "time", "energy",
@@ -264,7 +262,6 @@ def create_run(session: Session, req: RunCreate, settings: Settings) -> RunRow:
                 rows.where(o.run_id == source.id).order_by(o.id),
             )
         )
-    session.add(EventRow(run_id=run.id, kind="queued", day=None, data={"status": "queued"}))
     return run
 
 
@@ -280,23 +277,12 @@ def list_runs(
     return list(rows), int(session.scalar(count) or 0)
 
 
-def _requeue(session: Session, run: RunRow, action: str, **values: Any) -> None:
-    """queued again (a new generation of tasks), guarded by the state machine."""
-    transition(
-        session,
-        run.id,
-        action,
-        values={
-            "cancel_requested": False,
-            "error": None,
-            "generation": RunRow.generation + 1,
-            "attempt": 0,
-            **values,
-        },
-        where={"last_day": run.last_day},  # an extension read before another one committed
-        event={"action": action},
-        strict=True,
-    )
+def _requeue(
+    session: Session, run: RunRow, action: Literal["resume", "extend"], **values: Any
+) -> None:
+    """queued again (a new generation of tasks), as read: an extension read before another
+    one committed is a 409."""
+    lifecycle.requeue(session, run.id, action, last_day=run.last_day, changes=values)
 
 
 def extend_run(session: Session, run: RunRow, days: int, settings: Settings) -> None:
@@ -321,4 +307,4 @@ def resume_run(session: Session, run: RunRow) -> None:
 
 def delete_run(session: Session, run_id: int) -> None:
     """The run and its history; refused (409) while it is queued or running."""
-    transition(session, run_id, "delete", strict=True)
+    lifecycle.delete(session, run_id)

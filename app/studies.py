@@ -24,7 +24,8 @@ from sqlalchemy.orm import Session
 from app.db.models import DayRow, RunRow, StudyRow, StudyRunRow, VehicleDayRow
 from app.db.session import rowcount
 from app.errors import Conflict, InvalidInput, NotFound
-from app.execution.lifecycle import ACTIVE, request_cancel, transition
+from app.execution import lifecycle
+from app.execution.lifecycle import ACTIVE, request_cancel
 from app.runs import apply_overrides, create_run, resume_run
 from app.schemas.runs import RunCreate
 from app.schemas.studies import StudyCell, StudyCreate, StudyOut, StudyProgress
@@ -193,7 +194,7 @@ def delete_study(session: Session, study_id: int) -> None:
     if active:
         raise Conflict(f"study {study_id} has {active} active runs; cancel it first")
     for run_id in ids:
-        transition(session, run_id, "delete", strict=True)
+        lifecycle.delete(session, run_id)
     session.delete(study)
 
 

@@ -1,4 +1,5 @@
-"""The run state machine: the statuses, the table of allowed transitions, one guarded UPDATE.
+"""The run state machine: the statuses, the table of allowed transitions, one guarded UPDATE,
+and the named operations every caller takes (the lease API).
 
 Every change of a run's status (by the API, the supervisor or the run's own task) is
 :func:`transition`: one ``UPDATE runs ... WHERE id = ? AND status IN (from) [AND claim = ?]
@@ -8,15 +9,24 @@ racing on one run cannot both win: the loser changes nothing and, from the API, 
 ``claim`` and ``lease_expires_at`` are the run's lease: the task executing a run holds it
 under a fresh claim token and renews it while the day runs (app/execution/runner.py); a lease
 not renewed in time has expired, and only then may another task take the run over.
+
+The callers never compose guards; each takes a named operation. A run enters the machine
+by ``create_queued`` (its row and its "queued" event). Its task ``acquire``-s a queued run's
+lease, ``renew``-s it, ``take_over``-s a run whose lease expired, and ``finish``-es the run
+while it holds the lease. The supervisor ``expire``-s a run whose lease expired with nobody
+to take it over, ``fail_queued``-s a run whose task could not start and ``interrupt``-s its
+runs on an embedded cluster's shutdown. The API ``requeue``-s (resume, extend),
+``request_cancel``-s and ``delete``-s.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import datetime
-from typing import Any
+from datetime import datetime, timedelta
+from typing import Any, Literal
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete as delete_rows
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from app.db.models import EventRow, RunRow, utcnow
@@ -91,7 +101,7 @@ def transition(
         guards.append(RunRow.lease_expires_at < utcnow())
     guards += [getattr(RunRow, k) == v for k, v in (where or {}).items()]
     if t.target is None:
-        n = rowcount(session, delete(RunRow).where(*guards))
+        n = rowcount(session, delete_rows(RunRow).where(*guards))
     else:
         changes: dict[str, Any] = {"status": t.target.value, "updated_at": utcnow()}
         if t.target is not R:
@@ -136,3 +146,182 @@ def request_cancel(session: Session, run_id: int) -> None:
 
 def lease_expired(expires: datetime | None, now: datetime | None = None) -> bool:
     return expires is None or expires < (now or utcnow())
+
+
+# -- the named operations: every call site takes one of these, none composes its own guards --
+
+
+@dataclass(frozen=True)
+class Holder:
+    """Who takes a run's lease: a fresh claim token, its Dask worker (its address, None
+    outside Dask) and its process."""
+
+    claim: str
+    worker: str | None
+    pid: int
+
+
+def _lease_until(lease_s: float) -> datetime:
+    return utcnow() + timedelta(seconds=lease_s)
+
+
+def _held_by(holder: Holder, attempt: int, lease_s: float) -> dict[str, Any]:
+    """The columns of a run held by ``holder``, on its ``attempt``-th claim since queued."""
+    return {
+        "claim": holder.claim,
+        "worker": holder.worker,
+        "worker_pid": holder.pid,
+        "attempt": attempt + 1,
+        "day_started_at": utcnow(),
+        "error": None,
+        "finished_at": None,
+        "lease_expires_at": _lease_until(lease_s),
+    }
+
+
+def create_queued(session: Session, run: RunRow) -> RunRow:
+    """Store the new run ``run`` as ``queued`` (generation 0, no claim yet) with its
+    "queued" event: the machine's one way in. The row gets its id (flushed)."""
+    run.status, run.generation, run.attempt = Q.value, 0, 0
+    session.add(run)
+    session.flush()
+    session.add(EventRow(run_id=run.id, kind="queued", day=None, data={"status": Q.value}))
+    return run
+
+
+def acquire(
+    session: Session,
+    run_id: int,
+    holder: Holder,
+    *,
+    generation: int,
+    attempt: int,
+    lease_s: float,
+) -> bool:
+    """``claim``: the queued run, as queued for the task of (``generation``, ``attempt``),
+    becomes ``running`` under ``holder`` with a lease of ``lease_s``; False if it is not
+    (any more) queued so."""
+    values = {**_held_by(holder, attempt, lease_s), "started_at": utcnow()}
+    where = {"generation": generation, "attempt": attempt}
+    return transition(session, run_id, "claim", where=where, values=values)
+
+
+def take_over(
+    session: Session,
+    run_id: int,
+    holder: Holder,
+    *,
+    expired_claim: str,
+    generation: int,
+    attempt: int,
+    lease_s: float,
+) -> bool:
+    """``take_over``: the run held under ``expired_claim`` (its lease expired: that worker is
+    taken for lost), as seen at (``generation``, ``attempt``), passes to ``holder``."""
+    where = {"generation": generation, "attempt": attempt}
+    values = _held_by(holder, attempt, lease_s)
+    return transition(
+        session,
+        run_id,
+        "take_over",
+        claim=expired_claim,
+        expired=True,
+        where=where,
+        values=values,
+    )
+
+
+def renew(session: Session, run_id: int, claim: str, lease_s: float, **values: Any) -> bool:
+    """Extend the lease of the run held under ``claim`` (``running``) by ``lease_s`` from
+    now, setting ``values`` with it; False if the run is no longer held so (taken over,
+    interrupted, failed, deleted). No status changes: not a transition."""
+    stmt = (
+        update(RunRow)
+        .where(RunRow.id == run_id, RunRow.claim == claim, RunRow.status == R.value)
+        .values(lease_expires_at=_lease_until(lease_s), **values)
+    )
+    return bool(rowcount(session, stmt))
+
+
+Finish = Literal["succeed", "fail", "stop_cancelled", "interrupt"]
+
+
+def finish(
+    session: Session,
+    run_id: int,
+    claim: str,
+    action: Finish,
+    *,
+    error: str | None = None,
+    reported: str | None = None,
+) -> bool:
+    """End the run still held under ``claim``: ``succeed``, ``fail``, ``stop_cancelled`` or
+    ``interrupt``, with ``error`` as the run's error if given. A failure's event carries
+    ``reported`` (default: the error)."""
+    values = {} if error is None else {"error": error}
+    shown = reported or error
+    event = {"error": shown} if action == "fail" and shown else {}
+    return transition(session, run_id, action, claim=claim, values=values, event=event)
+
+
+def expire(
+    session: Session,
+    run_id: int,
+    claim: str,
+    action: Literal["fail", "interrupt"],
+    *,
+    error: str,
+    generation: int | None = None,
+    attempt: int | None = None,
+) -> bool:
+    """End the run whose lease under ``claim`` expired (its worker lost and nobody to take
+    it over, or lost too often): ``fail`` or ``interrupt`` with ``error``; if given, only as
+    seen at (``generation``, ``attempt``)."""
+    where = {k: v for k, v in (("generation", generation), ("attempt", attempt)) if v is not None}
+    return transition(
+        session, run_id, action, claim=claim, expired=True, where=where, values={"error": error}
+    )
+
+
+def fail_queued(
+    session: Session, run_id: int, *, generation: int, attempt: int, error: str
+) -> bool:
+    """``fail`` the run still queued as (``generation``, ``attempt``): its task could not
+    start."""
+    where = {"generation": generation, "attempt": attempt, "status": Q.value}
+    return transition(session, run_id, "fail", where=where, values={"error": error})
+
+
+def interrupt(session: Session, run_id: int, error: str) -> bool:
+    """``interrupt`` the active run whoever holds it: an embedded cluster's shutdown."""
+    return transition(session, run_id, "interrupt", values={"error": error})
+
+
+def requeue(
+    session: Session,
+    run_id: int,
+    action: Literal["resume", "extend"],
+    *,
+    last_day: int,
+    changes: dict[str, Any] | None = None,
+) -> None:
+    """``resume`` or ``extend``: the stopped run, as read with ``last_day``, is queued again
+    as a new generation of tasks (attempt 0, no cancel, no error), with ``changes`` (an
+    extension's new ``last_day`` and config); a 409 if it does not apply (an extension read
+    before another one committed included)."""
+    values = {
+        "cancel_requested": False,
+        "error": None,
+        "generation": RunRow.generation + 1,
+        "attempt": 0,
+        **(changes or {}),
+    }
+    where = {"last_day": last_day}
+    transition(
+        session, run_id, action, values=values, where=where, event={"action": action}, strict=True
+    )
+
+
+def delete(session: Session, run_id: int) -> None:
+    """``delete`` the stopped run and its history; 409 while it is active, 404 if gone."""
+    transition(session, run_id, "delete", strict=True)

@@ -22,20 +22,18 @@ import traceback
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
-from datetime import timedelta
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
-from app.db.session import db_reason, make_engine, make_session_factory, rowcount
+from app.db.session import db_reason, make_engine, make_session_factory
 from app.errors import public_reason
-from app.execution import faults
+from app.execution import faults, lifecycle
 from app.execution.history import day_bounds, level0_history, restore_history, start_bounds
-from app.execution.lifecycle import lease_expired, transition
 from app.status import RunStatus
 from sim.config import RunConfig
 from sim.engine import Engine
@@ -98,25 +96,15 @@ class _Lease(threading.Thread):
         while not self.done.wait(self.lease_s / 3):
             try:
                 with self.factory.begin() as s:
-                    n = rowcount(s, _held(self.run_id, self.claim).values(**_renewal(self.lease_s)))
-                if not n:
+                    held = lifecycle.renew(s, self.run_id, self.claim, self.lease_s)
+                if not held:
                     self.lost.set()
                     return
             except OperationalError as e:  # the next renewal may get through in time
                 log.warning("run %s: lease not renewed (%s)", self.run_id, db_reason(e))
 
 
-def _held(run_id: int, claim: str) -> Any:
-    return update(RunRow).where(
-        RunRow.id == run_id, RunRow.claim == claim, RunRow.status == RunStatus.RUNNING.value
-    )
-
-
-def _renewal(lease_s: float) -> dict[str, Any]:
-    return {"lease_expires_at": utcnow() + timedelta(seconds=lease_s)}
-
-
-def acquire(
+def take_lease(
     factory: sessionmaker[Session],
     run_id: int,
     claim: str,
@@ -133,6 +121,7 @@ def acquire(
     a lease renewed meanwhile belongs to a live worker, and the task leaves the run to it.
     """
     address, _ = _worker()
+    holder = lifecycle.Holder(claim, address, os.getpid())
     seen = None
     while True:
         with factory.begin() as s:
@@ -147,38 +136,25 @@ def acquire(
             ).one_or_none()
             if row is None or (generation is not None and row.generation != generation):
                 return False
-            held = {
-                "claim": claim,
-                "worker": address,
-                "worker_pid": os.getpid(),
-                "attempt": row.attempt + 1,
-                "day_started_at": utcnow(),
-                "error": None,
-                "finished_at": None,
-                **_renewal(lease_s),
-            }
-            mine = {"generation": row.generation, "attempt": row.attempt}
+            seen_at = {"generation": row.generation, "attempt": row.attempt}
             if row.status == RunStatus.QUEUED:
                 if attempt is not None and row.attempt != attempt:
                     return False
-                held["started_at"] = utcnow()
-                if transition(s, run_id, "claim", where=mine, values=held):
+                if lifecycle.acquire(s, run_id, holder, lease_s=lease_s, **seen_at):
                     return True
                 continue  # claimed by another task meanwhile: look again
             if row.status != RunStatus.RUNNING or (
                 attempt is not None and row.attempt not in (attempt, attempt + 1)
             ):
                 return False
-            if lease_expired(row.lease_expires_at):
+            if lifecycle.lease_expired(row.lease_expires_at):
                 if row.attempt >= attempts:
-                    transition(
-                        s, run_id, "fail", claim=row.claim, expired=True, where=mine,
-                        values={"error": f"its worker was lost {row.attempt} times; "
-                                "POST .../resume"},
-                    )  # fmt: skip
+                    error = f"its worker was lost {row.attempt} times; POST .../resume"
+                    lifecycle.expire(s, run_id, row.claim, "fail", error=error, **seen_at)
                     return False
-                if transition(s, run_id, "take_over", claim=row.claim, expired=True, where=mine,
-                              values=held):  # fmt: skip
+                if lifecycle.take_over(
+                    s, run_id, holder, expired_claim=row.claim, lease_s=lease_s, **seen_at
+                ):
                     log.warning("run %s: took over from a lost worker", run_id)
                     return True
                 continue
@@ -225,7 +201,7 @@ def execute_run(
     claim = str(uuid.uuid4())
     try:
         ours = _when_available(
-            lambda: acquire(factory, run_id, claim, generation, attempt, lease_s, attempts),
+            lambda: take_lease(factory, run_id, claim, generation, attempt, lease_s, attempts),
             f"run {run_id}: claim",
         )
         if not ours:
@@ -245,7 +221,7 @@ def execute_run(
             log.error("run %s failed:\n%s", run_id, traceback.format_exc())
             error = public_reason(f"{type(e).__name__}: {e}")
             _when_available(
-                lambda: _finish(factory, run_id, claim, "fail", error=error),
+                lambda: _finish(factory, run_id, claim, "fail", error),
                 f"run {run_id}: recording its failure",
             )
             return "failed"
@@ -256,11 +232,14 @@ def execute_run(
 
 
 def _finish(
-    factory: sessionmaker[Session], run_id: int, claim: str, action: str, **values: Any
+    factory: sessionmaker[Session],
+    run_id: int,
+    claim: str,
+    action: lifecycle.Finish,
+    error: str | None = None,
 ) -> bool:
     with factory.begin() as s:
-        event = {"error": values["error"]} if values.get("error") and action == "fail" else {}
-        return transition(s, run_id, action, claim=claim, values=values, event=event)
+        return lifecycle.finish(s, run_id, claim, action, error=error)
 
 
 def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -> bool | None:
@@ -272,11 +251,10 @@ def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -
 
 
 def _own(s: Session, run_id: int, claim: str, lease_s: float, **values: object) -> None:
-    """The first statement of every write: a guarded UPDATE that renews the lease, atomic
+    """The first statement of every write: the lease renewed (a guarded UPDATE), atomic
     with what follows (on SQLite it takes the write lock): no day is written for a run that
     is no longer ours."""
-    n = rowcount(s, _held(run_id, claim).values(updated_at=utcnow(), **_renewal(lease_s), **values))
-    if not n:
+    if not lifecycle.renew(s, run_id, claim, lease_s, updated_at=utcnow(), **values):
         raise Stop
 
 
@@ -310,9 +288,9 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
             data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
             s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
 
-    def end(action: str, **values: Any) -> None:
+    def end(action: lifecycle.Finish, error: str | None = None) -> None:
         what = f"run {run_id}: {action}"
-        _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
+        _when_available(lambda: _finish(factory, run_id, claim, action, error), what)
 
     def released() -> bool:  # a test's pause (app.execution.faults) ends with what ends the run:
         # a lost lease, a closing worker, a cancel (True) or a run no longer ours (None)

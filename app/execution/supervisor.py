@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import dataclass
 from datetime import timedelta
 from typing import TYPE_CHECKING
 
@@ -14,7 +15,8 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
-from app.execution.lifecycle import ACTIVE, lease_expired, transition
+from app.execution import lifecycle
+from app.execution.lifecycle import ACTIVE, lease_expired
 from app.execution.runner import WorkerConfig, execute_run
 from app.status import RunStatus
 
@@ -28,6 +30,17 @@ def task_key(run_id: int, generation: int, attempt: int) -> str:
     """One key per (run, queueing, claim): every supervisor that sees the same state submits
     the same key, and the scheduler runs it once."""
     return f"hierctl-run-{run_id}-{generation}-{attempt}"
+
+
+@dataclass(frozen=True)
+class Task:
+    """A submitted task: the run and the (generation, attempt) it was queued as, as read
+    from the run's columns (never parsed back from the task's key), and its future."""
+
+    run_id: int
+    generation: int
+    attempt: int
+    future: Future[str]
 
 
 class Supervisor:
@@ -55,7 +68,7 @@ class Supervisor:
         self._own_client: Client | None = None
         self.day_timeout_s = settings.day_timeout_s
         self.watch_s, self.runs = watch_s, runs
-        self.futures: dict[str, tuple[int, Future[str]]] = {}  # of execute_run
+        self.futures: dict[str, Task] = {}  # of execute_run, by key
         self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -114,7 +127,7 @@ class Supervisor:
                 key=key, pure=False, priority=priority,
             )  # fmt: skip
             fire_and_forget(future)
-            self.futures[key] = (run_id, future)
+            self.futures[key] = Task(run_id, generation, attempt, future)
             self.submitted.add(run_id)
 
     def submit_queued(self, run_id: int) -> None:
@@ -153,18 +166,19 @@ class Supervisor:
                 if self.connected():
                     self.submit(r.id, r.generation, r.attempt, priority=1)
                     continue
+                error = "its worker was lost while the Dask scheduler was unreachable"
                 with self.factory.begin() as s:
-                    error = "its worker was lost while the Dask scheduler was unreachable"
-                    if transition(s, r.id, "interrupt", claim=r.claim, expired=True,
-                                  values={"error": f"{error}; POST .../resume"}):  # fmt: skip
+                    if lifecycle.expire(
+                        s, r.id, r.claim, "interrupt", error=f"{error}; POST .../resume"
+                    ):
                         log.error("run %s: %s; interrupted", r.id, error)
 
     def _stop_hung(self, run_id: int, claim: str, worker: str | None, day: int) -> None:
         reason = (f"day {day} did not finish within {self.day_timeout_s:g} s "
                   f"(HIERCTL_DAY_TIMEOUT_S); its worker {worker} was restarted")  # fmt: skip
-        values, event = {"error": f"{reason}; POST .../resume"}, {"error": reason}
         with self.factory.begin() as s:
-            if not transition(s, run_id, "fail", claim=claim, values=values, event=event):
+            error = f"{reason}; POST .../resume"
+            if not lifecycle.finish(s, run_id, claim, "fail", error=error, reported=reason):
                 return
         log.error("run %s: %s", run_id, reason)
         if worker and self.connected():  # in the background: a nanny kills a stopped
@@ -181,24 +195,22 @@ class Supervisor:
         """Forget finished tasks; a task that raised for a run still queued as it was
         submitted could not start: the run fails with the reason (resumable)."""
         with self._lock:
-            done = {k: v for k, v in self.futures.items() if v[1].done()}
+            done = {k: t for k, t in self.futures.items() if t.future.done()}
             for k in done:
                 del self.futures[k]
-        for key, (run_id, future) in done.items():
-            if future.status != "error":
+        for task in done.values():
+            if task.future.status != "error":
                 continue
-            exc = future.exception()
-            generation, attempt = (int(x) for x in key.rsplit("-", 2)[1:])
+            exc = task.future.exception()
             with self.factory.begin() as s:
-                where = {"generation": generation, "attempt": attempt, "status": "queued"}
-                if transition(
+                if lifecycle.fail_queued(
                     s,
-                    run_id,
-                    "fail",
-                    where=where,
-                    values={"error": f"its task failed: {exc}; POST .../resume"},
+                    task.run_id,
+                    generation=task.generation,
+                    attempt=task.attempt,
+                    error=f"its task failed: {exc}; POST .../resume",
                 ):
-                    log.error("run %s: its task failed: %s", run_id, exc)  # fmt: skip
+                    log.error("run %s: its task failed: %s", task.run_id, exc)
 
     def interrupt_submitted(self) -> list[int]:
         """On an embedded cluster's shutdown: this supervisor's active runs → interrupted
@@ -209,6 +221,6 @@ class Supervisor:
         stopped = []
         with self.factory.begin() as s:
             for run_id in sorted(self.submitted):
-                if transition(s, run_id, "interrupt", values={"error": error}):
+                if lifecycle.interrupt(s, run_id, error):
                     stopped.append(run_id)
         return stopped
