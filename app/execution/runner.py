@@ -1,7 +1,7 @@
 """The task that executes one stored run on a Dask worker: day by day, one commit per day.
 
 It takes the run's lease (``claim``, or ``take_over`` of a run whose lease expired: its last
-worker was lost), rebuilds the engine from the stored config and history (app/history.py),
+worker was lost), rebuilds the engine from the stored config and history (app/execution/history.py),
 and runs the remaining days. A thread renews the lease while a day runs. Each day is ONE
 transaction whose first statement proves the lease is still ours, so a task that lost its
 lease (its worker was taken for dead and the run resumed elsewhere) stops without writing:
@@ -21,24 +21,26 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
-from datetime import timedelta
-from typing import Any, TypeVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeVar
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app import faults
 from app.db import store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
-from app.db.session import db_reason, make_engine, make_session_factory, rowcount
+from app.db.session import db_reason, make_engine, make_session_factory
 from app.errors import public_reason
-from app.history import day_bounds, level0_history, restore_history, start_bounds
-from app.lifecycle import lease_expired, transition
+from app.execution import faults, lifecycle
+from app.execution.history import day_bounds, level0_history, restore_history, start_bounds
 from app.status import RunStatus
 from sim.config import RunConfig
 from sim.engine import Engine
 from sim.quality import day_quality_of
+
+if TYPE_CHECKING:
+    from app.settings import Settings
 
 LEASE_S = 30.0  # a lease not renewed for this long has expired: its worker is taken for lost
 ATTEMPTS = 3  # claims of one run per queueing: a run that loses its worker more often fails
@@ -94,25 +96,15 @@ class _Lease(threading.Thread):
         while not self.done.wait(self.lease_s / 3):
             try:
                 with self.factory.begin() as s:
-                    n = rowcount(s, _held(self.run_id, self.claim).values(**_renewal(self.lease_s)))
-                if not n:
+                    held = lifecycle.renew(s, self.run_id, self.claim, self.lease_s)
+                if not held:
                     self.lost.set()
                     return
             except OperationalError as e:  # the next renewal may get through in time
                 log.warning("run %s: lease not renewed (%s)", self.run_id, db_reason(e))
 
 
-def _held(run_id: int, claim: str) -> Any:
-    return update(RunRow).where(
-        RunRow.id == run_id, RunRow.claim == claim, RunRow.status == RunStatus.RUNNING.value
-    )
-
-
-def _renewal(lease_s: float) -> dict[str, Any]:
-    return {"lease_expires_at": utcnow() + timedelta(seconds=lease_s)}
-
-
-def acquire(
+def take_lease(
     factory: sessionmaker[Session],
     run_id: int,
     claim: str,
@@ -129,6 +121,7 @@ def acquire(
     a lease renewed meanwhile belongs to a live worker, and the task leaves the run to it.
     """
     address, _ = _worker()
+    holder = lifecycle.Holder(claim, address, os.getpid())
     seen = None
     while True:
         with factory.begin() as s:
@@ -143,38 +136,25 @@ def acquire(
             ).one_or_none()
             if row is None or (generation is not None and row.generation != generation):
                 return False
-            held = {
-                "claim": claim,
-                "worker": address,
-                "worker_pid": os.getpid(),
-                "attempt": row.attempt + 1,
-                "day_started_at": utcnow(),
-                "error": None,
-                "finished_at": None,
-                **_renewal(lease_s),
-            }
-            mine = {"generation": row.generation, "attempt": row.attempt}
+            seen_at = {"generation": row.generation, "attempt": row.attempt}
             if row.status == RunStatus.QUEUED:
                 if attempt is not None and row.attempt != attempt:
                     return False
-                held["started_at"] = utcnow()
-                if transition(s, run_id, "claim", where=mine, values=held):
+                if lifecycle.acquire(s, run_id, holder, lease_s=lease_s, **seen_at):
                     return True
                 continue  # claimed by another task meanwhile: look again
             if row.status != RunStatus.RUNNING or (
                 attempt is not None and row.attempt not in (attempt, attempt + 1)
             ):
                 return False
-            if lease_expired(row.lease_expires_at):
+            if lifecycle.lease_expired(row.lease_expires_at):
                 if row.attempt >= attempts:
-                    transition(
-                        s, run_id, "fail", claim=row.claim, expired=True, where=mine,
-                        values={"error": f"its worker was lost {row.attempt} times; "
-                                "POST .../resume"},
-                    )  # fmt: skip
+                    error = f"its worker was lost {row.attempt} times; POST .../resume"
+                    lifecycle.expire(s, run_id, row.claim, "fail", error=error, **seen_at)
                     return False
-                if transition(s, run_id, "take_over", claim=row.claim, expired=True, where=mine,
-                              values=held):  # fmt: skip
+                if lifecycle.take_over(
+                    s, run_id, holder, expired_claim=row.claim, lease_s=lease_s, **seen_at
+                ):
                     log.warning("run %s: took over from a lost worker", run_id)
                     return True
                 continue
@@ -185,29 +165,43 @@ def acquire(
         time.sleep(min(lease_s + 1.0, max(0.1, wait)))
 
 
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What a run's task needs of the service, handed to it with the task and used as given
+    (no variable of the worker's environment overrides it): the database and the lease's
+    terms."""
+
+    database_url: str
+    lease_s: float = LEASE_S
+    busy_timeout_ms: int = 30_000
+    attempts: int = ATTEMPTS
+
+    @classmethod
+    def of(cls, settings: Settings, database_url: str) -> WorkerConfig:
+        """The server's settings for its tasks, on the database at ``database_url``."""
+        return cls(
+            database_url,
+            lease_s=settings.lease_s,
+            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+            attempts=settings.run_attempts,
+        )
+
+
 def execute_run(
     run_id: int,
-    url: str | None = None,
+    config: WorkerConfig,
     generation: int | None = None,
     attempt: int | None = None,
-    lease_s: float = LEASE_S,
-    busy_timeout_ms: int = 30_000,
-    attempts: int = ATTEMPTS,
 ) -> str:
-    """Run (or resume) run ``run_id`` to its last day; returns what the task did.
-
-    The database is the worker's ``HIERCTL_DATABASE_URL`` if set (a worker on another
-    machine may reach it by another name), else ``url``.
-    """
-    url = os.environ.get("HIERCTL_DATABASE_URL") or url
-    if not url:
-        raise RuntimeError("no database: set HIERCTL_DATABASE_URL on the Dask workers")
-    db = make_engine(url, busy_timeout_ms)
+    """Run (or resume) run ``run_id`` to its last day on ``config``'s database; returns what
+    the task did."""
+    lease_s, attempts = config.lease_s, config.attempts
+    db = make_engine(config.database_url, config.busy_timeout_ms)
     factory = make_session_factory(db)
     claim = str(uuid.uuid4())
     try:
         ours = _when_available(
-            lambda: acquire(factory, run_id, claim, generation, attempt, lease_s, attempts),
+            lambda: take_lease(factory, run_id, claim, generation, attempt, lease_s, attempts),
             f"run {run_id}: claim",
         )
         if not ours:
@@ -227,7 +221,7 @@ def execute_run(
             log.error("run %s failed:\n%s", run_id, traceback.format_exc())
             error = public_reason(f"{type(e).__name__}: {e}")
             _when_available(
-                lambda: _finish(factory, run_id, claim, "fail", error=error),
+                lambda: _finish(factory, run_id, claim, "fail", error),
                 f"run {run_id}: recording its failure",
             )
             return "failed"
@@ -238,11 +232,14 @@ def execute_run(
 
 
 def _finish(
-    factory: sessionmaker[Session], run_id: int, claim: str, action: str, **values: Any
+    factory: sessionmaker[Session],
+    run_id: int,
+    claim: str,
+    action: lifecycle.Finish,
+    error: str | None = None,
 ) -> bool:
     with factory.begin() as s:
-        event = {"error": values["error"]} if values.get("error") and action == "fail" else {}
-        return transition(s, run_id, action, claim=claim, values=values, event=event)
+        return lifecycle.finish(s, run_id, claim, action, error=error)
 
 
 def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -> bool | None:
@@ -254,11 +251,10 @@ def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -
 
 
 def _own(s: Session, run_id: int, claim: str, lease_s: float, **values: object) -> None:
-    """The first statement of every write: a guarded UPDATE that renews the lease, atomic
+    """The first statement of every write: the lease renewed (a guarded UPDATE), atomic
     with what follows (on SQLite it takes the write lock): no day is written for a run that
     is no longer ours."""
-    n = rowcount(s, _held(run_id, claim).values(updated_at=utcnow(), **_renewal(lease_s), **values))
-    if not n:
+    if not lifecycle.renew(s, run_id, claim, lease_s, updated_at=utcnow(), **values):
         raise Stop
 
 
@@ -292,11 +288,11 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
             data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
             s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
 
-    def end(action: str, **values: Any) -> None:
+    def end(action: lifecycle.Finish, error: str | None = None) -> None:
         what = f"run {run_id}: {action}"
-        _when_available(lambda: _finish(factory, run_id, claim, action, **values), what)
+        _when_available(lambda: _finish(factory, run_id, claim, action, error), what)
 
-    def released() -> bool:  # a test's pause (app.faults) ends with what ends the run:
+    def released() -> bool:  # a test's pause (app.execution.faults) ends with what ends the run:
         # a lost lease, a closing worker, a cancel (True) or a run no longer ours (None)
         if lease.lost.is_set() or _worker()[1]:
             return True
