@@ -11,7 +11,7 @@ from app.db import store
 from app.db.migrate import upgrade
 from app.db.models import RunRow, WorldRow
 from app.db.session import make_engine, make_session_factory
-from app.history import day_bounds, restore_history
+from app.execution.history import day_bounds, restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
 from sim.results import plain
