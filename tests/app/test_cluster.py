@@ -9,6 +9,7 @@ the same seed.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -239,7 +240,10 @@ def test_a_day_past_the_timeout_fails_the_run_and_restarts_its_worker(cluster) -
         ((pid,),) = srv.query("SELECT worker_pid FROM runs WHERE id = :i", i=run_id)
         run = wait_for(c, run_id, finished, timeout=60)
     assert run["status"] == "failed", run
-    assert "day 2 did not finish within 0.5 s" in run["error"] and "resume" in run["error"]
+    # day 2 (held by the pause), or day 1 itself on a loaded machine (a small day took over
+    # 0.5 s at a load of 8-11 on 2 cores): either way the day past the timeout fails the run
+    assert re.search(r"day [12] did not finish within 0\.5 s", run["error"]), run["error"]
+    assert "resume" in run["error"]
     t0 = time.monotonic()
     while Path(f"/proc/{pid}").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z":
         assert time.monotonic() - t0 < 60, "the worker was not restarted"
