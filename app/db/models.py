@@ -30,7 +30,7 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-from app.status import status_check_sql
+from app.status import RunStatus, status_check_sql
 
 DB_INT_MAX = 2**63 - 1  # the largest INTEGER SQLite (and BIGINT) holds: ids, seeds, days
 
@@ -120,7 +120,7 @@ class RunRow(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     world_id: Mapped[int] = mapped_column(ForeignKey("worlds.id"))
-    status: Mapped[str] = mapped_column(String(16), default="queued")
+    status: Mapped[str] = mapped_column(String(16), default=RunStatus.QUEUED.value)
     preset: Mapped[str] = mapped_column(String(64))
     seed: Mapped[int] = mapped_column(BigInt)
     p_e: Mapped[float] = mapped_column(Float)
