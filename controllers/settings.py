@@ -136,13 +136,13 @@ class Level0Settings(BaseModel):
         "checked by IPOPT when the settings are validated (unknown names, bad values).",
     )
     batch_solver: BatchSolver = Field(
-        "ipopt",
+        "fatrop",
         description="NLP solver of the batch OCP: 'ipopt' (general sparse interior point) or "
         "'fatrop' (structure-exploiting, the problem stage by stage; bench/bench_level0.py "
         "compares them).",
     )
     batch_cache: bool = Field(
-        False,
+        True,
         description="Reuse a batch plan solved at an earlier departure of the same edge from "
         "nearly the same pose when, its SOC re-simulated with today's α̂, it meets SOC_ref "
         "(controllers/plan_cache.py); the z, y, θ, v of the plan do not depend on α.",

@@ -9,6 +9,8 @@ from controllers.lmpc import LMPC
 from controllers.settings import Level0Settings
 from sim.plant import Plant
 
+QPOASES = Level0Settings(qp_solver="qpoases")  # the fused call's own behaviour
+
 
 @pytest.mark.parametrize(
     ("length", "v_max", "alpha_hat", "alpha", "soc0", "soc_ref"),
@@ -52,7 +54,7 @@ def _edge_problem(dm: DecisionMaker0) -> tuple[np.ndarray, np.ndarray, tuple[np.
 
 
 def test_buffer_evaluation_equals_a_plain_function_call() -> None:
-    dm = DecisionMaker0()
+    dm = DecisionMaker0(QPOASES)
     w0, p, bounds = _edge_problem(dm)
     lm = dm.lmpc
     lm.reset()
@@ -92,7 +94,7 @@ def test_a_failed_hot_start_is_solved_again_cold() -> None:
     data = np.load(Path(__file__).parent.parent / "data" / "lmpc_hot_start_failure.npz")
     w0, p = data["w0"], data["p"]
     bounds = tuple(data[k] for k in ("lbg", "ubg", "lbw", "ubw"))
-    lm = LMPC(Level0Settings())
+    lm = LMPC(QPOASES)
     # the case still is one: hot-started iterations alone fail (no retry)
     lm._args[1][:] = p
     for dst, src in zip(lm._args[2:], bounds, strict=True):
@@ -105,7 +107,7 @@ def test_a_failed_hot_start_is_solved_again_cold() -> None:
             break
         w = lm._w_out.copy()
     assert failures[-1] is not None and len(failures) < 8
-    fresh = LMPC(Level0Settings())
+    fresh = LMPC(QPOASES)
     w, x, ok = fresh.solve(w0, p, bounds, 8)
     assert ok and fresh.cold_retries == 1
     assert np.all(np.isfinite(w)) and x.shape == (fresh.n + 1, 5)
@@ -126,7 +128,7 @@ def test_fill_params_writes_what_params_builds() -> None:
 def test_daqp_solves_the_qps_qpoases_solves() -> None:
     """qp_solver "daqp": the same SQP iterations, the QP on DAQP, hot-started along the edge
     from the previous QP's active set; the solution is qpOASES's within the QP tolerance."""
-    ref, dq = DecisionMaker0(), DecisionMaker0(Level0Settings(qp_solver="daqp"))
+    ref, dq = DecisionMaker0(QPOASES), DecisionMaker0(Level0Settings(qp_solver="daqp"))
     w0, p, bounds = _edge_problem(ref)
     _edge_problem(dq)
     for iterations in (8, 1, 1):  # a cold first step, then hot-started ones
@@ -140,7 +142,7 @@ def test_daqp_solves_the_qps_qpoases_solves() -> None:
 
 
 def test_a_qp_daqp_fails_is_solved_on_qpoases_and_counted(monkeypatch) -> None:
-    ref, dq = DecisionMaker0(), DecisionMaker0(Level0Settings(qp_solver="daqp"))
+    ref, dq = DecisionMaker0(QPOASES), DecisionMaker0(Level0Settings(qp_solver="daqp"))
     w0, p, bounds = _edge_problem(ref)
     _edge_problem(dq)
 

@@ -88,7 +88,7 @@ def test_dm0_reuses_a_plan_at_a_like_departure_and_solves_when_soc_ref_fails() -
 
 
 def test_without_the_setting_every_plan_is_solved() -> None:
-    dm0 = DecisionMaker0(Level0Settings())
+    dm0 = DecisionMaker0(Level0Settings(batch_cache=False))
     for _ in range(2):
         plan = dm0.begin_edge("e", _start(), GOAL, 50.0, None, 8.0, 0.3)
         dm0.close_edge()
