@@ -4,9 +4,10 @@ Run: .venv/bin/python -m bench.bench_speed [DAYS] [ROUNDS]   (writes section `sp
 docs/benchmarks.md)
 
 Runs the `paper` preset (P_E 0.95) in five configurations, alternately in one process, ROUNDS
-times each: the default (batch OCP on IPOPT, the router's label loops compiled), the same with
-the label loops interpreted (planners/native.py's reference path), the batch OCP on fatrop,
-fatrop with DM0's plan cache, and those with the LMPC's QP on DAQP (issue 32). Prints and
+times each: the default (batch OCP on fatrop with DM0's plan cache, the router's label loops
+compiled), IPOPT without the cache (the default before issue 32), fatrop without the cache,
+the default with the LMPC's QP on DAQP, and the default with the label loops interpreted
+(planners/native.py's reference path). Prints and
 records the CPU time of each run (robust to other jobs on a shared machine), the ratios, and
 the split of the time between the solvers (IPOPT or fatrop inside the batch solve, one SQP
 iteration of the LMPC: its linearisation and QP, on qpOASES's fused call or on DAQP, measured
@@ -40,14 +41,14 @@ from sim.presets import preset
 from sim.results import RunResult, to_dict
 
 TARGET_S = 12.0
-# name: (Level 0 overrides, router's label loops compiled)
-FATROP_CACHE = {"batch_solver": "fatrop", "batch_cache": True}
+# name: (Level 0 overrides of the default, router's label loops compiled)
+DEFAULT = "default (fatrop + plan cache)"
 CONFIGS: dict[str, tuple[dict[str, object], bool]] = {
-    "default": ({}, True),
+    DEFAULT: ({}, True),
+    "IPOPT, no cache (before issue 32)": ({"batch_solver": "ipopt", "batch_cache": False}, True),
+    "fatrop, no cache": ({"batch_cache": False}, True),
+    "default + DAQP": ({"qp_solver": "daqp"}, True),
     "label loops interpreted": ({}, False),
-    "batch on fatrop": ({"batch_solver": "fatrop"}, True),
-    "fatrop + plan cache": (FATROP_CACHE, True),
-    "fatrop + plan cache + DAQP": ({**FATROP_CACHE, "qp_solver": "daqp"}, True),
 }
 QP = "LMPC SQP iteration"
 
@@ -170,14 +171,14 @@ def main(days: int = 20, rounds: int = 1) -> None:
         machine_line(),
         "",
         f"The `paper` preset, {days} days, P_E 0.95, traces recorded; the default (batch OCP "
-        "on IPOPT, the router's label loops compiled), the same with the label loops "
-        "interpreted, the batch OCP on fatrop, fatrop with DM0's plan cache "
-        '(`batch_cache`), and those with the LMPC\'s QP on DAQP (`qp_solver = "daqp"`), '
-        f"alternately in one process, {rounds} round(s) each; the table shows each one's "
-        "lowest CPU time. *Batch NLP solver* = CPU inside the IPOPT or fatrop call; *LMPC "
-        "QP* = CPU inside the LMPC's SQP iterations (linearisation and QP: qpOASES's fused "
-        "call, or DAQP with its glue); Level 1 = SA1/DM1 (mostly the exact router); "
-        "*rest* = everything else (the Python of the Level 0 step, the plant, SimPy, "
+        "on fatrop with DM0's plan cache, the router's label loops compiled), IPOPT without "
+        "the cache (the default before issue 32), fatrop without the cache, the default with "
+        'the LMPC\'s QP on DAQP (`qp_solver = "daqp"`) and with the label loops '
+        f"interpreted, alternately in one process, {rounds} round(s) each; the table shows "
+        "each one's lowest CPU time. *Batch NLP solver* = CPU inside the IPOPT or fatrop "
+        "call; *LMPC QP* = CPU inside the LMPC's SQP iterations (linearisation and QP: "
+        "qpOASES's fused call, or DAQP with its glue); Level 1 = SA1/DM1 (mostly the exact "
+        "router); *rest* = everything else (the Python of the Level 0 step, the plant, SimPy, "
         f"recording). Target of issue 19: ≤ {TARGET_S:g} s per run. 1-minute load average "
         f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} "
         "cores.",
@@ -196,9 +197,9 @@ def main(days: int = 20, rounds: int = 1) -> None:
             f"{qp:.1f} s ({100 * qp / cpu:.0f} %) | {l1:.1f} s ({100 * l1 / cpu:.0f} %) | "
             f"{rest:.1f} s ({100 * rest / cpu:.0f} %) |"
         )
-    base = best["default"]
+    base = best[DEFAULT]
     lines.append("")
-    for name in list(CONFIGS)[1:]:
+    for name in [n for n in CONFIGS if n != DEFAULT]:
         other = best[name]
         lines.append(
             f"- CPU ratio {name} / default: {other[0] / base[0]:.2f}; its results against the "
