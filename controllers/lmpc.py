@@ -212,18 +212,16 @@ class LMPC:
         self._a = np.zeros((ng, nw))  # C order: row i is ∂g_i/∂w
         self._grad = np.zeros(nw)
         self._h = np.zeros((nw, nw))
-        self._w_in = np.zeros(nw)
-        self._lin_buf.set_arg(0, memoryview(self._w_in))  # type: ignore[call-arg, arg-type]
+        # bound to the arrays the step already fills: w in _args[0], w⁺ in _w_out, the
+        # predicted states in _x_out (no copies per step)
+        self._lin_buf.set_arg(0, memoryview(self._args[0]))  # type: ignore[call-arg, arg-type]
         self._lin_buf.set_arg(1, memoryview(self._args[1]))  # type: ignore[call-arg, arg-type]
         for i, a in enumerate((self._g, self._a, self._grad, self._h)):
             self._lin_buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        self._pred_fn = self.predict
         self._pred_buf, self._pred_eval = self.predict.buffer()
-        self._pred_w = np.zeros(nw)
-        self._pred_x = np.zeros(NX * (self.n + 1))
-        self._pred_buf.set_arg(0, memoryview(self._pred_w))  # type: ignore[call-arg, arg-type]
+        self._pred_buf.set_arg(0, memoryview(self._w_out))  # type: ignore[call-arg, arg-type]
         self._pred_buf.set_arg(1, memoryview(self._args[1]))  # type: ignore[call-arg, arg-type]
-        self._pred_buf.set_res(0, memoryview(self._pred_x))  # type: ignore[call-arg, arg-type]
+        self._pred_buf.set_res(0, memoryview(self._x_out))  # type: ignore[call-arg, arg-type]
         self._bu = np.zeros(nw + ng)
         self._bl = np.zeros(nw + ng)
         self._sense = np.zeros(nw + ng, dtype=np.int32)
@@ -242,7 +240,6 @@ class LMPC:
         """One SQP iteration on DAQP from ``_args`` into ``_w_out``/``_x_out``; False if
         DAQP failed (nothing written)."""
         w, lbg, ubg, lbw, ubw = (self._args[i] for i in (0, 2, 3, 4, 5))
-        self._w_in[:] = w
         self._lin_eval()
         nw = self.nw
         np.subtract(ubw, w, out=self._bu[:nw])
@@ -271,9 +268,7 @@ class LMPC:
             return False
         self._daqp_warm = True
         np.add(w, dw, out=self._w_out)
-        self._pred_w[:] = self._w_out
         self._pred_eval()
-        self._x_out[:] = self._pred_x
         return True
 
     def reset(self) -> None:
