@@ -9,12 +9,12 @@ import numpy as np
 
 from app.db import store
 from app.db.migrate import upgrade
-from app.db.models import RunRow, WorldRow
 from app.db.session import make_engine, make_session_factory
-from app.execution.history import day_bounds, restore_history
+from app.execution.history import restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
 from sim.results import plain
+from tests.app.stored_history import store_days
 from tests.worlds import TINY_WORLD
 
 
@@ -39,22 +39,7 @@ def test_a_resumed_run_replays_the_plan_cache_and_drives_its_next_day_the_same(
     db = make_engine(url)
     factory = make_session_factory(db)
     try:
-        with factory.begin() as s:
-            w = WorldRow(key="k", seed=2, config={}, n_nodes=6, positions=[], kinds=[])
-            s.add(w)
-            s.flush()
-            run = RunRow(
-                world_id=w.id, status="running", preset="small", seed=2, p_e=0.95,
-                replan="never", config=cfg.model_dump(mode="json"), last_day=2,
-            )  # fmt: skip
-            s.add(run)
-            s.flush()
-            run_id = run.id
-        first = Engine(cfg)
-        for day in (1, 2):
-            res = first.run_day(day)
-            with factory.begin() as s:
-                store.store_day(s, run_id, res, day_bounds(first, day), 0.0, False)
+        run_id, first = store_days(factory, cfg, 2)
         resumed = Engine(cfg)
         with factory() as s:
             restore_history(resumed, store.observations(s, run_id), store.traces(s, run_id))

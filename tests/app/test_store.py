@@ -24,9 +24,10 @@ from app.db.models import (
     utcnow,
 )
 from app.db.session import make_engine, make_session_factory
-from app.execution.history import day_bounds, restore_history
+from app.execution.history import restore_history
 from sim.config import RunConfig
 from sim.engine import Engine
+from tests.app.stored_history import store_days
 from tests.db_backends import BACKENDS, fresh_database
 from tests.worlds import TINY_WORLD
 
@@ -54,29 +55,7 @@ def _two_days(factory, directed: bool):
     cfg = RunConfig(
         days=2, seed=1, world=TINY_WORLD, focus_edge=(0, 1), level1={"directed": directed}
     )
-    with factory.begin() as s:
-        w = WorldRow(key="k", seed=1, config={}, n_nodes=6, positions=[], kinds=[])
-        s.add(w)
-        s.flush()
-        run = RunRow(
-            world_id=w.id,
-            status="running",
-            preset="small",
-            seed=1,
-            p_e=0.95,
-            replan="never",
-            config=cfg.model_dump(mode="json"),
-            last_day=2,
-        )
-        s.add(run)
-        s.flush()
-        run_id = run.id
-    engine = Engine(cfg)
-    for day in (1, 2):
-        res = engine.run_day(day)
-        with factory.begin() as s:
-            store.store_day(s, run_id, res, day_bounds(engine, day), 0.0, directed)
-    return factory, run_id, engine
+    return (factory, *store_days(factory, cfg, 2))
 
 
 def test_every_day_is_stored(stored) -> None:
