@@ -20,8 +20,9 @@ from distributed import Client
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.db import identity
 from app.db.migrate import upgrade
-from app.db.session import make_engine, make_session_factory
+from app.db.session import Pool, make_engine, make_session_factory
 from app.execution import cluster
 from app.execution.batch import ctrl_c_for_us_only
 from app.execution.runner import WorkerConfig
@@ -50,6 +51,7 @@ class Database:
     url: str
     engine: Engine
     factory: sessionmaker[Session]
+    id: str | None = None  # its identity (app/db/identity.py), handed to the run tasks
 
 
 @dataclass(frozen=True)
@@ -68,9 +70,10 @@ def open_database(settings: Settings) -> Iterator[Database]:
     url = settings.url()
     if settings.startup_tasks:
         upgrade(url)
-    engine = make_engine(url, settings.sqlite_busy_timeout_ms)
+    pool = Pool(settings.db_pool_size, settings.db_max_overflow, settings.db_pool_timeout_s)
+    engine = make_engine(url, settings.sqlite_busy_timeout_ms, pool)
     try:
-        yield Database(url, engine, make_session_factory(engine))
+        yield Database(url, engine, make_session_factory(engine), identity.read_id(engine))
     finally:
         engine.dispose()
 
@@ -103,7 +106,7 @@ def open_service(config: ServiceSettings, database: Database | None = None) -> I
         supervisor = Supervisor(
             client,
             db.factory,
-            WorkerConfig.of(settings, db.url),
+            WorkerConfig.of(settings, db.url, db.id),
             settings,
             watch_s=config.watch_s,
             runs=config.runs,

@@ -13,11 +13,14 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import ExitStack, asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Response
+from fastapi.responses import PlainTextResponse
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 
 from app import dashboard
+from app.admission import WriteAdmission, WriteLine
 from app.api import errors, openapi
 from app.api.routes import (
     days,
@@ -34,6 +37,7 @@ from app.api.routes import (
 )
 from app.body_limit import BodyLimit
 from app.bootstrap import ServiceSettings, open_service
+from app.metrics import HttpMetrics, Metrics, RouteTemplates
 from app.plan_worker import PlanPool
 from app.settings import Settings
 
@@ -53,6 +57,7 @@ def create_app(settings: Settings) -> FastAPI:
         )
         app.state.session_factory = service.database.factory
         app.state.supervisor = service.supervisor
+        metrics.watch_history(service.database.factory)
         try:
             app.state.plan_pool = plans = PlanPool(settings)
             await run_in_threadpool(plans.start)
@@ -82,15 +87,33 @@ def create_app(settings: Settings) -> FastAPI:
     errors.install(app)
     openapi.install(app)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.state.write_line = line = WriteLine(
+        settings.write_concurrency, settings.write_wait_s, errors.RETRY_AFTER_S
+    )
+    app.add_middleware(WriteAdmission, line=line, prefix=API_PREFIX)
+    app.state.metrics = metrics = Metrics(line)
     routers = (runs, world, worlds, days, traces, edges, events, plan, presets, findings, studies)
     for r in routers:
         app.include_router(r.router, prefix=API_PREFIX)
     dashboard.mount(app)  # the page at / (app/dashboard)
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # JSON (traces, days) ~5-10× smaller
+    # outermost: every answer is counted, by the template of its route
+    templates = RouteTemplates(lambda: app.openapi()["paths"])
+    app.add_middleware(HttpMetrics, metrics=metrics, templates=templates)
 
     @app.get("/healthz", tags=["health"], summary="Liveness")
     def healthz() -> dict[str, str]:
         return {"status": "ok"}
+
+    @app.get(
+        "/metrics",
+        tags=["health"],
+        summary="Metrics in Prometheus's text format",
+        response_class=PlainTextResponse,
+    )
+    def metrics_text() -> Response:
+        """Runs by status, day durations, state changes, HTTP latency (app/metrics.py)."""
+        return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
     return app
 

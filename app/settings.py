@@ -58,6 +58,32 @@ class Settings(BaseSettings):
     sqlite_busy_timeout_ms: int = Field(
         30_000, ge=0, description="How long a SQLite writer waits for the lock [ms]."
     )
+    db_pool_size: int = Field(
+        10, ge=1, le=1000, description="Database connections each server process keeps open."
+    )
+    db_max_overflow: int = Field(
+        10, ge=0, le=1000, description="Connections a server process may open beyond the pool."
+    )
+    db_pool_timeout_s: float = Field(
+        10.0,
+        gt=0,
+        description="How long a request waits for a free database connection before it is "
+        "a 503 with Retry-After [s].",
+    )
+    write_concurrency: int = Field(
+        4,
+        ge=1,
+        le=1000,
+        description="Writing requests (POST, PATCH, DELETE but /plan) a server process "
+        "handles at once; more wait in line, so reads keep connections (keep it below "
+        "db_pool_size).",
+    )
+    write_wait_s: float = Field(
+        10.0,
+        ge=0,
+        description="How long a writing request waits in line for its turn before it is a "
+        "503 with Retry-After, having changed nothing [s].",
+    )
     max_days: int = Field(365, ge=1, description="Cap on the days of one run (incl. extensions).")
     max_customers: int = Field(60, ge=1, description="Cap on customers of a run's world.")
     max_vehicles: int = Field(10, ge=1, description="Cap on the fleet size of a run's world.")

@@ -5,7 +5,8 @@ dotted path inside the body, query or path; so are Starlette's (404 of an unknow
 with an ``Allow`` that lists every method of the path, 413 of app/body_limit.py) and any
 unexpected error (a 500 whose traceback goes to the log, never to the client). ``OPTIONS``
 on a path is a 204 whose ``Allow`` lists its methods. A database that cannot be written
-(SQLite locked by another process beyond the busy timeout) is a 503 with ``Retry-After``.
+(SQLite locked by another process beyond the busy timeout) is a 503 with ``Retry-After``,
+and so is a request that found no free connection of the pool in time.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
 from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
 from starlette.routing import Match
 
@@ -111,6 +113,16 @@ def install(app: FastAPI) -> None:
             {"detail": reason, "errors": [{"field": None, "reason": reason}]},
             status_code=503,
             headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
+
+    @app.exception_handler(PoolTimeout)
+    async def _pool_exhausted(_: Request, exc: PoolTimeout) -> JSONResponse:
+        # every connection of this process's pool stayed busy for db_pool_timeout_s: the
+        # request did nothing yet (it could not reach the database); the client may retry
+        reason = "the server's database connections are all busy; retry later"
+        log.warning("database pool exhausted: %s", str(exc).splitlines()[0])
+        return JSONResponse(
+            body(reason), status_code=503, headers={"Retry-After": str(RETRY_AFTER_S)}
         )
 
     @app.exception_handler(RequestValidationError)

@@ -346,3 +346,36 @@ class StudyRunRow(Base):
     seed: Mapped[int] = mapped_column(BigInt)
     p_e: Mapped[float] = mapped_column(Float)
     replan: Mapped[str] = mapped_column(String(32))
+
+
+class DatabaseIdentityRow(Base):
+    """The database's one identity row, drawn at its creation (migration 0009)."""
+
+    __tablename__ = "database_identity"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class IdempotencyKeyRow(Base):
+    """An ``Idempotency-Key`` of a create request and what it created (migration 0009)."""
+
+    __tablename__ = "idempotency_keys"
+    __table_args__ = (
+        UniqueConstraint("endpoint", "key", name="uq_idempotency_keys_endpoint_key"),
+        Index("ix_idempotency_keys_run_id", "run_id"),
+        Index("ix_idempotency_keys_study_id", "study_id"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    endpoint: Mapped[str] = mapped_column(String(32))  # "POST /runs", "POST /studies"
+    key: Mapped[str] = mapped_column(String(255))
+    request_hash: Mapped[str] = mapped_column(String(64))  # sha256 of the body's JSON
+    run_id: Mapped[int | None] = mapped_column(
+        ForeignKey("runs.id", ondelete="CASCADE"), nullable=True
+    )
+    study_id: Mapped[int | None] = mapped_column(
+        ForeignKey("studies.id", ondelete="CASCADE"), nullable=True
+    )
+    status: Mapped[int] = mapped_column(Integer)  # the first answer's HTTP status
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, cast
 
 from sqlalchemy import CursorResult, Engine, Executable, create_engine, event
@@ -23,16 +24,33 @@ def db_reason(e: BaseException) -> str:
     return f"{type(orig or e).__name__}: {orig or e}".splitlines()[0]
 
 
-def make_engine(url: str, busy_timeout_ms: int = 30_000) -> Engine:
+@dataclass(frozen=True)
+class Pool:
+    """A process's connections: ``size`` kept open, ``overflow`` more at a peak, and how long
+    a checkout waits for one (past it SQLAlchemy raises ``sqlalchemy.exc.TimeoutError``,
+    which the API answers with a 503). SQLAlchemy's defaults (5 + 10, 30 s) made a burst of
+    writes hold every thread of the server for 30 s, then answer 500."""
+
+    size: int = 5
+    overflow: int = 10
+    timeout_s: float = 30.0
+
+
+def make_engine(url: str, busy_timeout_ms: int = 30_000, pool: Pool | None = None) -> Engine:
     """An engine for ``url``; for SQLite, every connection uses WAL and waits for the lock.
 
     WAL lets the API read while a worker commits a day; the busy timeout makes concurrent
     writers (several worker processes) wait instead of failing with "database is locked".
     """
+    p = pool or Pool()
+    sizes = {"pool_size": p.size, "max_overflow": p.overflow, "pool_timeout": p.timeout_s}
     if not url.startswith("sqlite"):
-        return create_engine(url, pool_pre_ping=True)
+        return create_engine(url, pool_pre_ping=True, **sizes)
+    memory = url in ("sqlite://", "sqlite:///:memory:")  # one connection (SingletonThreadPool)
     engine = create_engine(
-        url, connect_args={"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False}
+        url,
+        connect_args={"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False},
+        **({} if memory else sizes),
     )
 
     @event.listens_for(engine, "connect")

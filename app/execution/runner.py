@@ -28,7 +28,7 @@ from sqlalchemy import delete, select
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.db import store
+from app.db import identity, store
 from app.db.models import EdgeBoundRow, EventRow, RunRow, TraceRow, utcnow
 from app.db.session import db_reason, make_engine, make_session_factory
 from app.errors import public_reason
@@ -175,15 +175,20 @@ class WorkerConfig:
     lease_s: float = LEASE_S
     busy_timeout_ms: int = 30_000
     attempts: int = ATTEMPTS
+    database_id: str | None = None  # the server's database (app/db/identity.py); None: unchecked
 
     @classmethod
-    def of(cls, settings: Settings, database_url: str) -> WorkerConfig:
-        """The server's settings for its tasks, on the database at ``database_url``."""
+    def of(
+        cls, settings: Settings, database_url: str, database_id: str | None = None
+    ) -> WorkerConfig:
+        """The server's settings for its tasks, on the database at ``database_url`` whose
+        identity is ``database_id``."""
         return cls(
             database_url,
             lease_s=settings.lease_s,
             busy_timeout_ms=settings.sqlite_busy_timeout_ms,
             attempts=settings.run_attempts,
+            database_id=database_id,
         )
 
 
@@ -194,12 +199,15 @@ def execute_run(
     attempt: int | None = None,
 ) -> str:
     """Run (or resume) run ``run_id`` to its last day on ``config``'s database; returns what
-    the task did."""
+    the task did. Raises :class:`~app.db.identity.WrongDatabase` (the task fails, and the
+    supervisor fails the run with that reason) if the URL reaches another database."""
     lease_s, attempts = config.lease_s, config.attempts
     db = make_engine(config.database_url, config.busy_timeout_ms)
     factory = make_session_factory(db)
     claim = str(uuid.uuid4())
     try:
+        if (expected := config.database_id) is not None:
+            _when_available(lambda: identity.check(db, expected), f"run {run_id}: its database")
         ours = _when_available(
             lambda: take_lease(factory, run_id, claim, generation, attempt, lease_s, attempts),
             f"run {run_id}: claim",
@@ -286,6 +294,8 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
                 )
                 store.add_bounds(s, run_id, start_bounds(engine, first - 1))
             data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
+            if attempt > 1:  # this claim took the run over from a lost worker
+                data["taken_over"] = True
             s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
 
     def end(action: lifecycle.Finish, error: str | None = None) -> None:

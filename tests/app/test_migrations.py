@@ -16,7 +16,7 @@ from app.db.migrate import current, upgrade
 from app.db.models import DB_INT_MAX, Base
 from app.db.session import make_engine, make_session_factory
 
-HEAD = "0008"
+HEAD = "0009"
 
 
 def test_models_and_migrations_agree(db_url) -> None:

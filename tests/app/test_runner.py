@@ -11,6 +11,7 @@ from datetime import timedelta
 import pytest
 from sqlalchemy import func, select, update
 
+from app.db import identity
 from app.db.migrate import upgrade
 from app.db.models import DayRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
@@ -73,6 +74,31 @@ def test_the_task_uses_its_worker_config_as_given(db, tmp_path, monkeypatch) -> 
     assert execute_run(run_id, WorkerConfig(url), generation=0, attempt=0) == "succeeded"
     assert _run(factory, run_id).status == "succeeded"
     assert not (tmp_path / "elsewhere.db").exists()
+
+
+def test_a_task_whose_url_reaches_another_database_refuses_it(db, tmp_path) -> None:
+    """The server's database id travels with the task: a URL that reaches another database
+    from the worker (here: another file, migrated, holding a run of the same id) is refused
+    before anything is claimed or written, in either database."""
+    url, factory = db
+    run_id = _queue(factory, 1)
+    server_id = identity.read_id(factory.kw["bind"])
+    assert server_id is not None and len(server_id) == 32
+    other = f"sqlite:///{tmp_path / 'other.db'}"
+    upgrade(other)
+    other_engine = make_engine(other)
+    other_factory = make_session_factory(other_engine)
+    other_run = _queue(other_factory, 1)
+    assert other_run == run_id and identity.read_id(other_engine) != server_id
+    config = WorkerConfig(other, database_id=server_id)
+    with pytest.raises(identity.WrongDatabase, match="not the server's"):
+        execute_run(run_id, config, generation=0, attempt=0)
+    for f in (factory, other_factory):
+        run = _run(f, run_id)
+        assert (run.status, run.claim, run.days_done) == ("queued", None, 0)
+    other_engine.dispose()
+    # the right database with its id: the task runs
+    assert execute_run(run_id, WorkerConfig(url, database_id=server_id), 0, 0) == "succeeded"
 
 
 def test_a_run_whose_lease_expired_is_taken_over(db) -> None:

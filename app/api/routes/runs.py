@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Response
+from fastapi import APIRouter, Depends, Header, Query, Response
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app import idempotency
 from app import runs as ops
 from app.api.deps import PathInt, get_db, get_settings, get_supervisor
 from app.db.models import DB_INT_MAX
@@ -27,16 +29,53 @@ def _accepted(response: Response, run_id: int) -> None:
     response.headers["Location"] = f"/api/v1/runs/{run_id}"
 
 
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias=idempotency.HEADER,
+        description="A key of the client's choice (e.g. a UUID): a retry with the same key "
+        "and body returns the run the first request created instead of a second run.",
+    ),
+]
+_CREATE = "POST /runs"
+
+
 @router.post("", status_code=202, response_model=RunOut, summary="Launch a run")
 def create_run(
-    body: RunCreate, response: Response, db: Db, settings: Cfg, supervisor: Super
+    body: RunCreate,
+    response: Response,
+    db: Db,
+    settings: Cfg,
+    supervisor: Super,
+    idempotency_key: IdempotencyKey = None,
 ) -> RunOut:
-    """Store the run (queued) and hand it to a worker; poll ``Location`` for its progress."""
+    """Store the run (queued) and hand it to a worker; poll ``Location`` for its progress.
+    With ``Idempotency-Key``, a retry of the same request answers the same run."""
+    key = idempotency.checked_key(idempotency_key)
+    digest = idempotency.request_hash(body)
+    if key is not None and (done := idempotency.prior(db, _CREATE, key, digest)):
+        return _replayed(done, response, db)
     run = ops.create_run(db, body, settings)
-    db.commit()
+    if key is not None:
+        idempotency.remember(db, _CREATE, key, digest, run_id=run.id, status=202)
+    try:
+        db.commit()
+    except IntegrityError:
+        db.rollback()
+        # the same key committed by a request racing this one: answer as its retry
+        if key is None or not (done := idempotency.prior(db, _CREATE, key, digest)):
+            raise
+        return _replayed(done, response, db)
     supervisor.submit_queued(run.id)
     _accepted(response, run.id)
     return ops.run_out(run)
+
+
+def _replayed(done: idempotency.Prior, response: Response, db: Session) -> RunOut:
+    assert done.run_id is not None  # a key of POST /runs names its run
+    response.status_code = done.status
+    _accepted(response, done.run_id)
+    return ops.run_out(ops.get_run(db, done.run_id))
 
 
 @router.get("", response_model=RunPage, summary="List runs, newest first")

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Query, Response
+from fastapi import APIRouter, Depends, Header, Query, Response
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app import idempotency
 from app import studies as ops
 from app.api.deps import PathInt, get_db, get_settings
 from app.db.models import DB_INT_MAX
@@ -20,16 +22,54 @@ Db = Annotated[Session, Depends(get_db)]
 Cfg = Annotated[Settings, Depends(get_settings)]
 
 
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias=idempotency.HEADER,
+        description="A key of the client's choice: a retry with the same key and body "
+        "answers as the first request did (its status and study).",
+    ),
+]
+_CREATE = "POST /studies"
+
+
 @router.post("", status_code=202, response_model=StudyOut, summary="Launch a study")
-def create_study(body: StudyCreate, response: Response, db: Db, settings: Cfg) -> StudyOut:
+def create_study(
+    body: StudyCreate,
+    response: Response,
+    db: Db,
+    settings: Cfg,
+    idempotency_key: IdempotencyKey = None,
+) -> StudyOut:
     """Store the study and its runs (queued: the supervisor starts them). The same spec
-    again (``max_fail_rate`` aside) answers 200 with the stored study; resume it to go on."""
+    again (``max_fail_rate`` aside) answers 200 with the stored study; resume it to go on.
+    With ``Idempotency-Key``, a retry answers exactly as the first request (202 or 200)."""
+    key = idempotency.checked_key(idempotency_key)
+    digest = idempotency.request_hash(body)
+    if key is not None and (done := idempotency.prior(db, _CREATE, key, digest)):
+        return _replayed(done, response, db)
     study, new = ops.create_study(db, body, settings)
-    db.commit()
+    status = 202 if new else 200
+    if key is not None:
+        idempotency.remember(db, _CREATE, key, digest, study_id=study.id, status=status)
+    try:
+        db.commit()
+    except IntegrityError:
+        db.rollback()
+        # the same key committed by a request racing this one: answer as its retry
+        if key is None or not (done := idempotency.prior(db, _CREATE, key, digest)):
+            raise
+        return _replayed(done, response, db)
     response.headers["Location"] = f"/api/v1/studies/{study.id}"
-    if not new:
-        response.status_code = 200
+    response.status_code = status
     return ops.study_out(db, study)
+
+
+def _replayed(done: idempotency.Prior, response: Response, db: Session) -> StudyOut:
+    assert done.study_id is not None  # a key of POST /studies names its study
+    response.status_code = done.status
+    response.headers["Location"] = f"/api/v1/studies/{done.study_id}"
+    return ops.study_out(db, ops.get_study(db, done.study_id))
 
 
 @router.get("", response_model=StudyPage, summary="List studies, newest first")
