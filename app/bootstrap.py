@@ -27,6 +27,7 @@ from app.execution import cluster
 from app.execution.batch import ctrl_c_for_us_only
 from app.execution.runner import WorkerConfig
 from app.execution.supervisor import Supervisor
+from app.logs import JsonLogsPlugin
 from app.settings import Settings
 
 log = logging.getLogger("hierctl.service")
@@ -103,6 +104,8 @@ def open_service(config: ServiceSettings, database: Database | None = None) -> I
             if not scheduler:
                 raise
             raise cluster.SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}") from None
+        if settings.log_format == "json":  # the run tasks' lines too, on every worker
+            client.register_plugin(JsonLogsPlugin(), name=JsonLogsPlugin.name)
         supervisor = Supervisor(
             client,
             db.factory,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -83,6 +84,11 @@ class Settings(BaseSettings):
         ge=0,
         description="How long a writing request waits in line for its turn before it is a "
         "503 with Retry-After, having changed nothing [s].",
+    )
+    log_format: Literal["text", "json"] = Field(
+        "text",
+        description="The server's and its run tasks' log lines: text, or one JSON object "
+        "per line with time, level, logger, message, run_id and day (app/logs.py).",
     )
     max_days: int = Field(365, ge=1, description="Cap on the days of one run (incl. extensions).")
     max_customers: int = Field(60, ge=1, description="Cap on customers of a run's world.")

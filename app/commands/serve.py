@@ -42,6 +42,14 @@ def serve(
     log_level: Annotated[
         LogLevel, typer.Option(case_sensitive=False, help="uvicorn log level.")
     ] = "info",
+    log_format: Annotated[
+        Literal["text", "json"] | None,
+        typer.Option(
+            case_sensitive=False,
+            help="Log lines as text or one JSON object per line (with run_id and day; "
+            "default: HIERCTL_LOG_FORMAT, else text).",
+        ),
+    ] = None,
 ) -> None:
     """Start the API (OpenAPI at /docs); the database is upgraded first."""
     given = {
@@ -49,6 +57,7 @@ def serve(
         "data_dir": data_dir,
         "run_workers": run_workers,
         "scheduler": scheduler,
+        "log_format": log_format,
     }
     options = {field: value for field, value in given.items() if value is not None}
     # settings, URL and database checked here: a bad one is a message, not a traceback from
@@ -119,6 +128,10 @@ def _run_uvicorn(settings: Settings, host: str, port: int, workers: int, log_lev
         # as a float (uvicorn/server.py): a fractional grace is honoured as given
         "timeout_graceful_shutdown": settings.shutdown_grace_s,
     }
+    if settings.log_format == "json":
+        from app.logs import uvicorn_log_config
+
+        options["log_config"] = uvicorn_log_config(log_level)
     app = AppFactory(settings)
     if workers == 1:
         uvicorn.run(app, **options)

@@ -101,7 +101,12 @@ class _Lease(threading.Thread):
                     self.lost.set()
                     return
             except OperationalError as e:  # the next renewal may get through in time
-                log.warning("run %s: lease not renewed (%s)", self.run_id, db_reason(e))
+                log.warning(
+                    "run %s: lease not renewed (%s)",
+                    self.run_id,
+                    db_reason(e),
+                    extra={"run_id": self.run_id},
+                )
 
 
 def take_lease(
@@ -155,7 +160,9 @@ def take_lease(
                 if lifecycle.take_over(
                     s, run_id, holder, expired_claim=row.claim, lease_s=lease_s, **seen_at
                 ):
-                    log.warning("run %s: took over from a lost worker", run_id)
+                    log.warning(
+                        "run %s: took over from a lost worker", run_id, extra={"run_id": run_id}
+                    )
                     return True
                 continue
             if seen is not None and row.lease_expires_at != seen:
@@ -222,11 +229,18 @@ def execute_run(
             return "stopped"
         except OperationalError as e:  # unavailable beyond DB_WAIT_S: the lease expires, and
             # the supervisor resumes the run once the database is back (or interrupts it)
-            log.error("run %s: database unavailable (%s); left to expire", run_id, db_reason(e))
+            log.error(
+                "run %s: database unavailable (%s); left to expire",
+                run_id,
+                db_reason(e),
+                extra={"run_id": run_id},
+            )
             return "lost"
         except Exception as e:
             # the traceback goes to the worker's log; the run keeps a short reason only
-            log.error("run %s failed:\n%s", run_id, traceback.format_exc())
+            log.error(
+                "run %s failed:\n%s", run_id, traceback.format_exc(), extra={"run_id": run_id}
+            )
             error = public_reason(f"{type(e).__name__}: {e}")
             _when_available(
                 lambda: _finish(factory, run_id, claim, "fail", error),
@@ -338,6 +352,13 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
                 )  # fmt: skip
 
         _when_available(store_day, f"run {run_id}: day {day}")
+        log.info(
+            "run %s: day %s stored (%.1f s)",
+            run_id,
+            day,
+            wall,
+            extra={"run_id": run_id, "day": day},
+        )
         faults.between_days(day, last, run_id, cfg.seed, attempt, released)
     end("succeed")
     return "succeeded"
