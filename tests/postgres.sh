@@ -3,6 +3,7 @@
 #
 #   eval "$(tests/postgres.sh start)"     # prints the exports: HIERCTL_TEST_POSTGRES_URL, ...
 #   .venv/bin/python -m pytest -q tests/app/test_store.py
+#   tests/postgres.sh restart             # a restart (an outage of a second or two)
 #   tests/postgres.sh stop                # stops it and deletes its files
 #
 # The cluster lives in a fresh directory under /tmp, listens on 127.0.0.1 on a free port and
@@ -67,9 +68,17 @@ stop() {
   if [ "$(cat /tmp/hierctl-pg.last 2>/dev/null || true)" = "$dir" ]; then rm -f /tmp/hierctl-pg.last; fi
 }
 
+# restart the cluster (the options of its start): what a test of an outage does
+restart() {
+  local dir=${1:-${HIERCTL_TEST_POSTGRES_DIR:-$(cat /tmp/hierctl-pg.last 2>/dev/null || true)}}
+  [ -n "$dir" ] && [ -d "$dir/data" ] || { echo "postgres.sh: no cluster to restart" >&2; return 1; }
+  as_owner "$(pg_bindir)/pg_ctl" -D "$dir/data" -l "$dir/server.log" -m fast -w -t 60 restart >/dev/null
+}
+
 case "${1:-}" in
   start) start ;;
   stop) stop "${2:-}" ;;
+  restart) restart "${2:-}" ;;
   bindir) pg_bindir ;;
-  *) echo "usage: $0 start|stop [DIR]|bindir" >&2; exit 2 ;;
+  *) echo "usage: $0 start|stop [DIR]|restart [DIR]|bindir" >&2; exit 2 ;;
 esac
