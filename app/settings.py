@@ -126,6 +126,12 @@ class Settings(BaseSettings):
     events_poll_s: float = Field(
         0.25, gt=0, description="How often the event stream looks for new events [s]."
     )
+    auto_resumes: int = Field(
+        3,
+        ge=0,
+        description="Automatic resumes of a run the Dask scheduler's loss interrupted, once "
+        "a scheduler answers again, per queueing by the API; 0: resume by hand only.",
+    )
 
     @field_validator("database_url", "scheduler")
     @classmethod

@@ -96,6 +96,15 @@ def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     return cluster
 
 
+def register_plugins(client: Client) -> None:
+    """The service's plugins on every worker of ``client``'s scheduler, also those that join
+    later (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in a worker's environment never
+    starts the profiler). The scheduler keeps them in memory only: after a restart it has
+    none, so the supervisor registers them again when it finds another scheduler."""
+    client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
+    client.register_plugin(_MallocThresholds(), name="hierctl-malloc-thresholds")
+
+
 @contextmanager
 def connect(
     scheduler: str | None, workers: int = 2, nice: int = 0, timeout: str | float = "30s"
@@ -106,10 +115,8 @@ def connect(
     before the ``OSError`` (a refused port is retried, so a typo costs all of it)."""
     cluster = None if scheduler else embedded_cluster(workers, nice)
     client = Client(scheduler, timeout=timeout) if scheduler else Client(cluster)
-    try:  # on every worker, also later ones (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
-        # in a worker's environment never starts it)
-        client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
-        client.register_plugin(_MallocThresholds(), name="hierctl-malloc-thresholds")
+    try:
+        register_plugins(client)
         yield client
     finally:
         client.close()

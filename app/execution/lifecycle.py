@@ -14,9 +14,10 @@ The callers never compose guards; each takes a named operation. A run enters the
 by ``create_queued`` (its row and its "queued" event). Its task ``acquire``-s a queued run's
 lease, ``renew``-s it, ``take_over``-s a run whose lease expired, and ``finish``-es the run
 while it holds the lease. The supervisor ``expire``-s a run whose lease expired with nobody
-to take it over, ``fail_queued``-s a run whose task could not start and ``interrupt``-s its
-runs on an embedded cluster's shutdown. The API ``requeue``-s (resume, extend),
-``request_cancel``-s and ``delete``-s.
+to take it over, ``fail_queued``-s a run whose task could not start, ``interrupt``-s its
+runs on an embedded cluster's shutdown and ``auto_resume``-s a run the scheduler's loss
+interrupted (``scheduler_loss_resumes`` tells which, from the run's events). The API
+``requeue``-s (resume, extend), ``request_cancel``-s and ``delete``-s.
 """
 
 from __future__ import annotations
@@ -37,6 +38,14 @@ from app.status import RunStatus
 Q, R, S, F, C, I = RunStatus  # noqa: E741 (the table below reads as a table)
 ACTIVE = frozenset({Q, R})
 STOPPED = frozenset({S, F, C, I})
+
+# Why a run was interrupted: the ``cause`` of its "run_finished" event. Only the scheduler's
+# loss is healed by the supervisor (``auto_resume``); a server's shutdown (its embedded
+# cluster stops with it) or a worker closed with its scheduler still there is the user's.
+Cause = Literal["scheduler_lost", "server_stopped", "worker_closed"]
+SCHEDULER_LOST: Cause = "scheduler_lost"
+SERVER_STOPPED: Cause = "server_stopped"
+WORKER_CLOSED: Cause = "worker_closed"
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,12 @@ TRANSITIONS: dict[str, Transition] = {
     ),
     "resume": Transition(frozenset({F, C, I}), Q, "the API: go on from the last stored day"),
     "extend": Transition(STOPPED, Q, "the API: more days after the last one"),
+    "auto_resume": Transition(
+        frozenset({I}),
+        Q,
+        "the supervisor: a run the scheduler's loss interrupted, once a scheduler answers "
+        "again (at most `HIERCTL_AUTO_RESUMES` times)",
+    ),
     "delete": Transition(STOPPED, None, "the API: the run and its history"),
 }
 
@@ -254,13 +269,16 @@ def finish(
     *,
     error: str | None = None,
     reported: str | None = None,
+    cause: Cause | None = None,
 ) -> bool:
     """End the run still held under ``claim``: ``succeed``, ``fail``, ``stop_cancelled`` or
     ``interrupt``, with ``error`` as the run's error if given. A failure's event carries
-    ``reported`` (default: the error)."""
+    ``reported`` (default: the error); an interrupt's its ``cause``."""
     values = {} if error is None else {"error": error}
     shown = reported or error
-    event = {"error": shown} if action == "fail" and shown else {}
+    event: dict[str, Any] = {"error": shown} if action == "fail" and shown else {}
+    if cause is not None:
+        event["cause"] = cause
     return transition(session, run_id, action, claim=claim, values=values, event=event)
 
 
@@ -273,14 +291,17 @@ def expire(
     error: str,
     generation: int | None = None,
     attempt: int | None = None,
+    cause: Cause | None = None,
 ) -> bool:
     """End the run whose lease under ``claim`` expired (its worker lost and nobody to take
-    it over, or lost too often): ``fail`` or ``interrupt`` with ``error``; if given, only as
-    seen at (``generation``, ``attempt``)."""
+    it over, or lost too often): ``fail`` or ``interrupt`` with ``error`` (and the event's
+    ``cause``); if given, only as seen at (``generation``, ``attempt``)."""
     where = {k: v for k, v in (("generation", generation), ("attempt", attempt)) if v is not None}
+    event = None if cause is None else {"cause": cause}
     return transition(
-        session, run_id, action, claim=claim, expired=True, where=where, values={"error": error}
-    )
+        session, run_id, action, claim=claim, expired=True, where=where,
+        values={"error": error}, event=event,
+    )  # fmt: skip
 
 
 def fail_queued(
@@ -292,9 +313,44 @@ def fail_queued(
     return transition(session, run_id, "fail", where=where, values={"error": error})
 
 
-def interrupt(session: Session, run_id: int, error: str) -> bool:
+def interrupt(session: Session, run_id: int, error: str, cause: Cause = SERVER_STOPPED) -> bool:
     """``interrupt`` the active run whoever holds it: an embedded cluster's shutdown."""
-    return transition(session, run_id, "interrupt", values={"error": error})
+    return transition(session, run_id, "interrupt", values={"error": error}, event={"cause": cause})
+
+
+def scheduler_loss_resumes(session: Session, run_id: int) -> int | None:
+    """For a run whose last stop was an interrupt caused by the scheduler's loss: how many
+    times it was resumed automatically since the API last queued it (created, resumed,
+    extended); None if its last stop was anything else (a cancel, a failure, a server's
+    shutdown, a closed worker, an interrupt recorded before causes were)."""
+    rows = session.execute(
+        select(EventRow.kind, EventRow.data)
+        .where(EventRow.run_id == run_id, EventRow.kind.in_(("queued", "run_finished")))
+        .order_by(EventRow.id.desc())
+    ).all()
+    if not rows or rows[0].kind != "run_finished":
+        return None
+    last = rows[0].data or {}
+    if last.get("status") != I.value or last.get("cause") != SCHEDULER_LOST:
+        return None
+    resumes = 0
+    for kind, data in rows[1:]:
+        if kind == "queued":
+            if (data or {}).get("action") != "auto_resume":
+                break  # the API's queueing: the count starts there
+            resumes += 1
+    return resumes
+
+
+def auto_resume(session: Session, run_id: int, *, generation: int, resumes: int) -> bool:
+    """``auto_resume``: the run interrupted by the scheduler's loss, as seen at
+    ``generation`` and with no cancel pending (a user's cancel wins), is queued again as a
+    new generation (attempt 0, no error), its event recording that this is automatic resume
+    number ``resumes``. The caller bounds ``resumes`` (``scheduler_loss_resumes``)."""
+    values = {"error": None, "generation": RunRow.generation + 1, "attempt": 0}
+    where = {"generation": generation, "cancel_requested": False}
+    event = {"cause": SCHEDULER_LOST, "resumes": resumes}
+    return transition(session, run_id, "auto_resume", where=where, values=values, event=event)
 
 
 def requeue(

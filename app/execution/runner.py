@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 import threading
 import time
 import traceback
@@ -81,6 +82,25 @@ def _worker() -> tuple[str | None, bool]:
     except (ImportError, ValueError):
         return None, False
     return w.address, w.status not in (Status.running, Status.paused)
+
+
+def _scheduler_answers(timeout_s: float = 2.0) -> bool:
+    """Whether our worker's scheduler accepts a connection now. A worker closes with its
+    nanny when its scheduler's stream breaks (distributed has no reconnection), or when it
+    is stopped or restarted; only in the first case does the scheduler not answer, and the
+    run's interrupt is then the scheduler's loss, which the supervisor heals. (A scheduler
+    restarted within the moments until the day boundary reads as "still answered".)"""
+    try:
+        from distributed import get_worker
+        from distributed.comm.addressing import get_address_host_port
+
+        host, port = get_address_host_port(get_worker().scheduler.address)
+        socket.create_connection((host, port), timeout_s).close()
+    except (ImportError, ValueError):
+        return True  # outside Dask: no scheduler to lose
+    except OSError:
+        return False
+    return True
 
 
 class _Lease(threading.Thread):
@@ -237,9 +257,10 @@ def _finish(
     claim: str,
     action: lifecycle.Finish,
     error: str | None = None,
+    cause: lifecycle.Cause | None = None,
 ) -> bool:
     with factory.begin() as s:
-        return lifecycle.finish(s, run_id, claim, action, error=error)
+        return lifecycle.finish(s, run_id, claim, action, error=error, cause=cause)
 
 
 def _cancel_requested(factory: sessionmaker[Session], run_id: int, claim: str) -> bool | None:
@@ -288,9 +309,11 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
             data = {"from_day": next_day, "to_day": last, "samples": len(obs)}
             s.add(EventRow(run_id=run_id, kind="run_started", day=next_day, data=data))
 
-    def end(action: lifecycle.Finish, error: str | None = None) -> None:
+    def end(
+        action: lifecycle.Finish, error: str | None = None, cause: lifecycle.Cause | None = None
+    ) -> None:
         what = f"run {run_id}: {action}"
-        _when_available(lambda: _finish(factory, run_id, claim, action, error), what)
+        _when_available(lambda: _finish(factory, run_id, claim, action, error, cause), what)
 
     def released() -> bool:  # a test's pause (app.execution.faults) ends with what ends the run:
         # a lost lease, a closing worker, a cancel (True) or a run no longer ours (None)
@@ -305,8 +328,11 @@ def _execute(factory: sessionmaker[Session], run_id: int, claim: str, lease: _Le
             raise Stop
         address, closing = _worker()
         if closing:
-            end("interrupt", error=f"its Dask worker {address} closed before day {day}; "
-                "POST .../resume")  # fmt: skip
+            lost = not _scheduler_answers()
+            why = "its scheduler did not answer" if lost else "its scheduler still answered"
+            cause = lifecycle.SCHEDULER_LOST if lost else lifecycle.WORKER_CLOSED
+            end("interrupt", error=f"its Dask worker {address} closed before day {day} "
+                f"({why}); POST .../resume", cause=cause)  # fmt: skip
             return "interrupted"
         cancel = _when_available(lambda: _cancel_requested(factory, run_id, claim), "cancel?")
         if cancel is None:

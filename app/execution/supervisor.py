@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import logging
 import threading
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from datetime import timedelta
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from distributed import Client, Future, fire_and_forget
 from sqlalchemy import select
@@ -15,7 +16,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.models import RunRow, utcnow
 from app.db.session import db_reason
-from app.execution import lifecycle
+from app.execution import cluster, lifecycle
 from app.execution.lifecycle import ACTIVE, lease_expired
 from app.execution.runner import WorkerConfig, execute_run
 from app.status import RunStatus
@@ -41,6 +42,26 @@ class Task:
     generation: int
     attempt: int
     future: Future[str]
+    at: float = field(default_factory=time.monotonic)  # submitted (monotonic clock)
+
+
+def scheduler_task_states(
+    keys: list[str], dask_scheduler: Any = None
+) -> dict[str, tuple[str, str | None] | None]:
+    """On the scheduler (``Client.run_on_scheduler``): each key's state and, if it is
+    processing, the worker it was given to; None for a key the scheduler does not know."""
+    out: dict[str, tuple[str, str | None] | None] = {}
+    for key in keys:
+        ts = dask_scheduler.tasks.get(key)
+        worker = ts.processing_on.address if ts is not None and ts.processing_on else None
+        out[key] = None if ts is None else (ts.state, worker)
+    return out
+
+
+def worker_task_states(keys: list[str], dask_worker: Any = None) -> dict[str, str | None]:
+    """On a worker (``Client.run``): each key's state there, None if it does not know it."""
+    tasks = dask_worker.state.tasks
+    return {key: tasks[key].state if key in tasks else None for key in keys}
 
 
 class Supervisor:
@@ -48,8 +69,12 @@ class Supervisor:
     the data path (the tasks read and write the database themselves). Each tick submits the
     queued runs (``fire_and_forget``), takes over runs whose lease expired (or interrupts
     them with no scheduler), fails days past the settings' day timeout (restarting their
-    worker) and queued runs whose task could not start. ``runs`` limits it to some runs (a
-    study's); by default it adopts every run of the database, as a restarted server must.
+    worker) and queued runs whose task could not start. It heals a scheduler's loss: once a
+    scheduler answers again it resumes the runs that loss interrupted (at most the settings'
+    ``auto_resumes`` times per queueing), registers the workers' plugins on a new scheduler,
+    and submits again a task the scheduler lost (unknown to it, or given to a worker that
+    does not have it). ``runs`` limits it to some runs (a study's); by default it adopts
+    every run of the database, as a restarted server must.
     """
 
     def __init__(
@@ -67,6 +92,13 @@ class Supervisor:
         self.scheduler = scheduler  # reconnect to it if the client gave up on it
         self._own_client: Client | None = None
         self.day_timeout_s = settings.day_timeout_s
+        self.auto_resumes = settings.auto_resumes
+        # a task submitted this long ago that the scheduler does not run is lost; at most
+        # one look every so often (one call to the scheduler, one per worker concerned)
+        self.lost_after_s = worker.lease_s
+        self._lost_checked = time.monotonic()
+        self._scheduler_id: str | None = None  # of the scheduler last seen
+        self._not_healed: set[tuple[int, int]] = set()  # (run, generation) left interrupted
         self.watch_s, self.runs = watch_s, runs
         self.futures: dict[str, Task] = {}  # of execute_run, by key
         self.submitted: set[int] = set()  # every run this supervisor handed to the cluster
@@ -142,6 +174,7 @@ class Supervisor:
             self.submit(run_id, row.generation, row.attempt)
 
     def tick(self) -> None:
+        began = time.monotonic()
         self._settle_futures()
         stmt = select(
             RunRow.id, RunRow.status, RunRow.generation, RunRow.attempt, RunRow.claim,
@@ -153,8 +186,13 @@ class Supervisor:
         with self.factory() as s:
             rows = s.execute(stmt.order_by(RunRow.id)).all()
         now = utcnow()
+        if self.connected():
+            self._scheduler_seen()
+            self._heal_interrupted()
+        watched: set[str] = set()  # keys whose run no live lease vouches for
         for r in rows:
             if r.status == RunStatus.QUEUED:
+                watched.add(task_key(r.id, r.generation, r.attempt))
                 self.submit(r.id, r.generation, r.attempt)
             elif (
                 self.day_timeout_s
@@ -164,14 +202,113 @@ class Supervisor:
                 self._stop_hung(r.id, r.claim, r.worker, r.first_day + r.days_done)
             elif lease_expired(r.lease_expires_at, now):
                 if self.connected():
+                    watched.add(task_key(r.id, r.generation, r.attempt))
                     self.submit(r.id, r.generation, r.attempt, priority=1)
                     continue
                 error = "its worker was lost while the Dask scheduler was unreachable"
                 with self.factory.begin() as s:
                     if lifecycle.expire(
-                        s, r.id, r.claim, "interrupt", error=f"{error}; POST .../resume"
-                    ):
+                        s, r.id, r.claim, "interrupt", error=f"{error}; POST .../resume",
+                        cause=lifecycle.SCHEDULER_LOST,
+                    ):  # fmt: skip
                         log.error("run %s: %s; interrupted", r.id, error)
+        self._forget_lost(watched, began)  # submitted again by the next tick
+
+    def _scheduler_seen(self) -> None:
+        """Notice another scheduler (restarted, or a new client's): it knows no plugins
+        (distributed keeps them in the scheduler's memory), so register ours again."""
+        try:
+            sid = self.client.scheduler_info(n_workers=0).get("id")
+        except Exception as e:  # lost again meanwhile: the next tick looks again
+            log.warning("supervisor: no scheduler identity (%s)", e)
+            return
+        if sid == self._scheduler_id:
+            return
+        if self._scheduler_id is not None:
+            log.warning("supervisor: a new Dask scheduler (%s); healing its runs", sid)
+            cluster.register_plugins(self.client)
+        self._scheduler_id = sid
+
+    def _heal_interrupted(self) -> None:
+        """Resume the runs the scheduler's loss interrupted (their event's cause says so;
+        not a user's cancel, a server's shutdown or a closed worker), now that a scheduler
+        answers, each at most ``auto_resumes`` times per queueing; each resume is an
+        event of the run (``auto_resume``)."""
+        if not self.auto_resumes:
+            return
+        stmt = select(RunRow.id, RunRow.generation).where(
+            RunRow.status == RunStatus.INTERRUPTED.value, RunRow.cancel_requested.is_(False)
+        )
+        if self.runs is not None:
+            stmt = stmt.where(RunRow.id.in_(self.runs))
+        with self.factory() as s:
+            rows = [
+                r for r in s.execute(stmt).all() if (r.id, r.generation) not in self._not_healed
+            ]
+        for r in rows:
+            with self.factory.begin() as s:
+                done = lifecycle.scheduler_loss_resumes(s, r.id)
+                if done is None or done >= self.auto_resumes:
+                    self._not_healed.add((r.id, r.generation))
+                    if done is not None:
+                        log.error("run %s: interrupted by the scheduler's loss after %d "
+                                  "automatic resumes; left interrupted (POST .../resume)",
+                                  r.id, done)  # fmt: skip
+                    continue
+                if not lifecycle.auto_resume(s, r.id, generation=r.generation, resumes=done + 1):
+                    continue  # resumed, cancelled or deleted meanwhile
+            log.warning("run %s: interrupted by the scheduler's loss; resumed automatically "
+                        "(%d of %d)", r.id, done + 1, self.auto_resumes)  # fmt: skip
+            self.submit(r.id, r.generation + 1, 0)
+
+    def _forget_lost(self, watched: set[str], began: float) -> None:
+        """Cancel and forget our tasks of ``watched`` keys (queued runs, runs whose lease
+        expired) submitted ``lost_after_s`` before this tick ``began`` (never one of this
+        tick's, which the scheduler may not have yet) that the scheduler lost: it does not
+        know the key (a restart) or has it processing on a worker that does not (issue 15:
+        after nanny restarts a task stayed "processing" that no worker ran). A run held
+        under a live lease is never watched: its task runs, whatever the scheduler says."""
+        if began - self._lost_checked < self.lost_after_s or not self.connected():
+            return
+        self._lost_checked = began
+        with self._lock:
+            old = {
+                k: t
+                for k, t in self.futures.items()
+                if k in watched and t.at < began - self.lost_after_s and not t.future.done()
+            }
+        if not old:
+            return
+        try:
+            lost = self._lost_keys(sorted(old))
+        except Exception as e:  # the scheduler went away meanwhile: look again later
+            log.warning("supervisor: could not ask the scheduler for its tasks (%s)", e)
+            return
+        for key in lost:
+            log.warning("run %s: its task %s is not live on the scheduler; submitting it "
+                        "again", old[key].run_id, key)  # fmt: skip
+            self.client.cancel([old[key].future], force=True)
+            with self._lock:
+                self.futures.pop(key, None)
+
+    def _lost_keys(self, keys: list[str]) -> list[str]:
+        states = self.client.run_on_scheduler(scheduler_task_states, keys)
+        lost = [k for k in keys if states.get(k) is None]
+        by_worker: dict[str, list[str]] = {}
+        for k in keys:
+            state = states.get(k)
+            if state is not None and state[0] == "processing":
+                if state[1] is None:
+                    lost.append(k)
+                else:
+                    by_worker.setdefault(state[1], []).append(k)
+        for worker, wkeys in by_worker.items():
+            answer = self.client.run(worker_task_states, wkeys, workers=[worker], on_error="return")
+            held = answer.get(worker)
+            if isinstance(held, dict):  # else the worker did not answer: the scheduler
+                # will remove it and reschedule its tasks itself
+                lost += [k for k in wkeys if held.get(k) is None]
+        return sorted(lost)
 
     def _stop_hung(self, run_id: int, claim: str, worker: str | None, day: int) -> None:
         reason = (f"day {day} did not finish within {self.day_timeout_s:g} s "
@@ -221,6 +358,6 @@ class Supervisor:
         stopped = []
         with self.factory.begin() as s:
             for run_id in sorted(self.submitted):
-                if lifecycle.interrupt(s, run_id, error):
+                if lifecycle.interrupt(s, run_id, error, cause=lifecycle.SERVER_STOPPED):
                     stopped.append(run_id)
         return stopped

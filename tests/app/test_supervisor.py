@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 from datetime import datetime, timedelta
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -14,6 +15,7 @@ from sqlalchemy import select, update
 from app.db.migrate import upgrade
 from app.db.models import EventRow, RunRow, utcnow
 from app.db.session import make_engine, make_session_factory
+from app.execution import lifecycle
 from app.execution.runner import WorkerConfig, execute_run
 from app.execution.supervisor import Supervisor, task_key
 from app.runs import create_run
@@ -52,6 +54,12 @@ class RecordingClient:
         self.restarted: list[list[str]] = []
         self.futures: dict[str, FakeFuture] = {}
         self.restart_called = threading.Event()
+        self.scheduler_id = "Scheduler-1"
+        self.plugins: list[str] = []
+        # what the scheduler and its workers hold, in distributed's own attribute names
+        # (Scheduler.tasks: TaskState.state, .processing_on; Worker.state.tasks)
+        self.tasks: dict[str, SimpleNamespace] = {}
+        self.worker_tasks: dict[str, dict[str, SimpleNamespace]] = {}
 
     def submit(self, fn: Any, *args: Any, key: str, pure: bool, priority: int) -> FakeFuture:
         self.submitted.append({"fn": fn, "args": args, "key": key, "pure": pure,
@@ -59,8 +67,28 @@ class RecordingClient:
         future = self.futures[key] = FakeFuture(key)
         return future
 
-    def cancel(self, futures: Any) -> None:
+    def cancel(self, futures: Any, force: bool = False) -> None:
         self.cancelled.append(futures)
+        for f in futures:
+            f.status = "cancelled"
+
+    def scheduler_info(self, n_workers: int = -1) -> dict[str, Any]:
+        return {"id": self.scheduler_id}
+
+    def register_plugin(self, plugin: Any, name: str) -> None:
+        self.plugins.append(name)
+
+    def run_on_scheduler(self, fn: Any, *args: Any) -> Any:
+        return fn(*args, dask_scheduler=SimpleNamespace(tasks=self.tasks))
+
+    def run(self, fn: Any, *args: Any, workers: list[str], on_error: str) -> dict[str, Any]:
+        return {w: fn(*args, dask_worker=SimpleNamespace(state=SimpleNamespace(
+            tasks=self.worker_tasks.get(w, {})))) for w in workers}  # fmt: skip
+
+    def processing(self, key: str, worker: str | None) -> None:
+        """The scheduler has ``key`` processing on ``worker``."""
+        on = None if worker is None else SimpleNamespace(address=worker)
+        self.tasks[key] = SimpleNamespace(state="processing", processing_on=on)
 
     def restart_workers(self, workers: list[str], **kwargs: Any) -> None:
         self.restarted.append(list(workers))
@@ -224,3 +252,145 @@ def test_the_shutdown_interrupts_what_this_supervisor_submitted(db) -> None:
     assert sup.interrupt_submitted() == [a]
     assert _row(factory, a).status == "interrupted" and _row(factory, b).status == "queued"
     assert sup.interrupt_submitted() == []  # already stopped
+
+
+def _interrupted(factory, cause: lifecycle.Cause | None, run_id: int | None = None) -> int:
+    """A run (``run_id``, or a new one) claimed by a task as queued, then interrupted by that
+    task with ``cause`` (None: as recorded before causes were)."""
+    run_id = _run(factory) if run_id is None else run_id
+    row = _row(factory, run_id)
+    with factory.begin() as s:
+        holder = lifecycle.Holder("c", "tcp://w1", 1)
+        assert lifecycle.acquire(s, run_id, holder, generation=row.generation,
+                                 attempt=row.attempt, lease_s=5.0)  # fmt: skip
+        assert lifecycle.finish(s, run_id, "c", "interrupt", error="lost", cause=cause)
+    return run_id
+
+
+def _queued_events(factory, run_id: int) -> list[dict]:
+    with factory() as s:
+        rows = s.scalars(
+            select(EventRow)
+            .where(EventRow.run_id == run_id, EventRow.kind == "queued")
+            .order_by(EventRow.id)
+        )
+        return [e.data for e in rows]  # fmt: skip
+
+
+def test_a_run_the_schedulers_loss_interrupted_resumes_once_a_scheduler_answers(db) -> None:
+    _, factory = db
+    run_id = _interrupted(factory, lifecycle.SCHEDULER_LOST)
+    client = RecordingClient()
+    client.status = "connecting"  # the scheduler still gone: nothing to resume on
+    sup = _supervisor(db, client)
+    sup.tick()
+    assert _row(factory, run_id).status == "interrupted" and client.submitted == []
+    client.status = "running"  # back
+    sup.tick()
+    row = _row(factory, run_id)
+    assert (row.status, row.generation, row.attempt, row.error) == ("queued", 1, 0, None)
+    assert client.keys() == [task_key(run_id, 1, 0)]  # at once, as a new generation
+    assert _queued_events(factory, run_id)[-1] == {
+        "status": "queued", "action": "auto_resume", "cause": "scheduler_lost", "resumes": 1,
+    }  # fmt: skip
+    sup.tick()
+    assert client.keys() == [task_key(run_id, 1, 0)]  # once
+
+
+def test_automatic_resumes_are_bounded_per_queueing_by_the_api(db) -> None:
+    _, factory = db
+    run_id = _run(factory)
+    sup = _supervisor(db, RecordingClient())
+    for n in (1, 2, 3):  # SETTINGS: auto_resumes 3 (the default)
+        _interrupted(factory, lifecycle.SCHEDULER_LOST, run_id)
+        sup.tick()
+        assert _row(factory, run_id).status == "queued", n
+        assert _queued_events(factory, run_id)[-1]["resumes"] == n
+    _interrupted(factory, lifecycle.SCHEDULER_LOST, run_id)
+    sup.tick()
+    sup.tick()
+    row = _row(factory, run_id)
+    assert (row.status, row.error) == ("interrupted", "lost")  # spent: left to the user
+    with factory.begin() as s:  # the user resumes it: a new budget
+        lifecycle.requeue(s, run_id, "resume", last_day=row.last_day)
+    _interrupted(factory, lifecycle.SCHEDULER_LOST, run_id)
+    sup.tick()
+    assert _row(factory, run_id).status == "queued"
+    assert _queued_events(factory, run_id)[-1]["resumes"] == 1
+
+
+def test_only_the_schedulers_loss_is_resumed_automatically(db) -> None:
+    _, factory = db
+    closed = _interrupted(factory, lifecycle.WORKER_CLOSED)  # stopped by its operator
+    before = _interrupted(factory, None)  # interrupted before causes were recorded
+    wanted_stop = _run(factory, status="running", claim="c", attempt=1,
+                       lease_expires_at=_in(60), day_started_at=_ago(1))  # fmt: skip
+    with factory.begin() as s:  # a user's cancel, then the scheduler went: the cancel wins
+        lifecycle.request_cancel(s, wanted_stop)
+        lifecycle.finish(s, wanted_stop, "c", "interrupt", cause=lifecycle.SCHEDULER_LOST)
+    cancelled = _run(factory)
+    with factory.begin() as s:
+        lifecycle.request_cancel(s, cancelled)
+    client = RecordingClient()
+    sup = _supervisor(db, client)
+    sup.tick()
+    shut = _run(factory)
+    sup.tick()
+    assert sup.interrupt_submitted() == [shut]  # an embedded cluster's shutdown
+    sup.tick()
+    for run_id, status in ((closed, "interrupted"), (before, "interrupted"),
+                           (wanted_stop, "interrupted"), (cancelled, "cancelled"),
+                           (shut, "interrupted")):  # fmt: skip
+        assert _row(factory, run_id).status == status, run_id
+    assert client.keys() == [task_key(shut, 0, 0)]
+
+
+def test_a_new_scheduler_gets_the_workers_plugins_again(db) -> None:
+    client = RecordingClient()
+    sup = _supervisor(db, client)
+    sup.tick()
+    assert client.plugins == []  # connect() registered them on this one
+    client.scheduler_id = "Scheduler-2"  # restarted: it knows none
+    sup.tick()
+    sup.tick()
+    assert client.plugins == ["hierctl-no-profiler", "hierctl-malloc-thresholds"]
+
+
+def test_a_task_the_scheduler_lost_is_submitted_again(db) -> None:
+    _, factory = db
+    forgotten, stuck, waiting, executing = (_run(factory) for _ in range(4))
+    client = RecordingClient()
+    sup = _supervisor(db, client)
+    sup.lost_after_s = 0.0  # every tick looks
+    sup.tick()
+    keys = {r: task_key(r, 0, 0) for r in (forgotten, stuck, waiting, executing)}
+    # the scheduler does not know `forgotten`'s key (it was restarted); it gave `stuck` to
+    # a worker that does not have it (issue 15), `executing` to one that runs it; `waiting`
+    # waits for a free worker
+    client.processing(keys[stuck], "tcp://w1")
+    client.processing(keys[executing], "tcp://w2")
+    client.worker_tasks["tcp://w2"] = {keys[executing]: SimpleNamespace(state="executing")}
+    client.tasks[keys[waiting]] = SimpleNamespace(state="queued", processing_on=None)
+    sup.tick()
+    assert [f.key for (f,) in client.cancelled] == [keys[forgotten], keys[stuck]]
+    sup.tick()  # the next tick submits them again, under the same keys
+    assert client.keys()[4:] == [keys[forgotten], keys[stuck]]
+    assert all(_row(factory, r).status == "queued" for r in keys)
+
+
+def test_a_run_under_a_live_lease_is_never_taken_for_lost(db) -> None:
+    """Whatever the scheduler says of its task: the run's lease, renewed, proves it runs
+    (a second task could only wait for that lease)."""
+    _, factory = db
+    run_id = _run(factory)
+    client = RecordingClient()
+    sup = _supervisor(db, client)
+    sup.lost_after_s = 0.0
+    sup.tick()
+    with factory.begin() as s:  # its task claimed it and renews the lease
+        holder = lifecycle.Holder("c", "tcp://w1", 1)
+        assert lifecycle.acquire(s, run_id, holder, generation=0, attempt=0, lease_s=60)
+    sup.tick()  # the scheduler knows no task at all
+    sup.tick()
+    assert client.cancelled == [] and client.keys() == [task_key(run_id, 0, 0)]
+    assert _row(factory, run_id).claim == "c"
