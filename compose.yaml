@@ -54,7 +54,9 @@ services:
   worker:
     <<: *hierctl
     # one process with one thread per container: the engine is CPU-bound Python; the
-    # nanny of each worker is what the API's day timeout restarts
+    # nanny of each worker is what the API's day timeout restarts. No --death-timeout: a
+    # worker restarted while the scheduler is away waits for it (the option only bounds
+    # that wait, it never makes a worker outlive its scheduler)
     entrypoint: ["dask"]
     command: ["worker", "tcp://scheduler:8786", "--nthreads", "1", "--nworkers", "1"]
     environment:
@@ -69,7 +71,10 @@ services:
         condition: service_healthy
       scheduler:
         condition: service_healthy
-    # a worker whose scheduler went away closes; it is started again and rejoins
+    # a worker whose scheduler went away closes with its nanny and exits with status 0
+    # (distributed has no worker reconnection), so `on-failure` would leave it down: it is
+    # started again, waits for the scheduler and rejoins; the API's supervisor then resumes
+    # the runs the scheduler's loss interrupted (docs/service.md, Failures)
     restart: unless-stopped
 
   api:

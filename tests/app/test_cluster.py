@@ -8,6 +8,7 @@ the same seed.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -43,6 +44,7 @@ class DaskCluster:
         self.port = free_port()
         self.scheduler: subprocess.Popen | None = None
         self.workers: list[subprocess.Popen] = []
+        self.kept: list[_Kept] = []
 
     @property
     def address(self) -> str:
@@ -61,10 +63,18 @@ class DaskCluster:
                           "--no-dashboard"],
         )  # fmt: skip
 
-    def start_worker(self) -> None:
+    def start_worker(self, kept: bool = False) -> None:
+        """A worker; ``kept``: as docs/service.md tells an operator, with no death timeout
+        (started while the scheduler is away, it waits for it) under a restart policy (it
+        closes with its scheduler and is started again), as compose's `restart:` does."""
         args = ["worker", self.address, "--nthreads", "1", "--nworkers", "1", "--host",
-                "127.0.0.1", "--no-dashboard", "--death-timeout", "60"]  # fmt: skip
-        self.workers.append(self._spawn(f"worker{len(self.workers)}", args))
+                "127.0.0.1", "--no-dashboard"]  # fmt: skip
+        if kept:
+            name = f"kept{len(self.kept)}"
+            self.kept.append(_Kept(lambda: self._spawn(name, args)))
+            return
+        self.workers.append(self._spawn(f"worker{len(self.workers)}", [*args, "--death-timeout",
+                                                                         "60"]))  # fmt: skip
 
     def wait_for_workers(self, n: int, timeout: float = 60.0) -> None:
         from distributed import Client
@@ -73,11 +83,36 @@ class DaskCluster:
             c.wait_for_workers(n, timeout=timeout)
 
     def stop(self) -> None:
+        for k in self.kept:
+            k.stopping.set()
+            k.join()
+        self.kept = []
         for p in [*self.workers, self.scheduler]:
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
         self.workers, self.scheduler = [], None
+
+
+class _Kept(threading.Thread):
+    """A worker process started again whenever it exits (a restart policy), until stopped;
+    ``starts`` counts its starts."""
+
+    def __init__(self, spawn) -> None:
+        super().__init__(daemon=True)
+        self.spawn, self.stopping, self.starts = spawn, threading.Event(), 0
+        self.start()
+
+    def run(self) -> None:
+        while not self.stopping.is_set():
+            proc = self.spawn()
+            self.starts += 1
+            while proc.poll() is None and not self.stopping.wait(0.2):
+                pass
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            self.stopping.wait(1.0)  # compose's restart back-off starts at ~0.1 s
 
 
 @pytest.fixture(params=BACKENDS)
@@ -166,7 +201,12 @@ def test_the_api_server_is_not_in_the_data_path(cluster) -> None:
 
 
 def test_a_run_whose_scheduler_stops_is_interrupted_and_resumes(cluster) -> None:
+    """With automatic resumes off (HIERCTL_AUTO_RESUMES=0), the interrupted run waits for
+    POST .../resume (the automatic way: test_a_scheduler_restart_heals_...)."""
     dask, srv = cluster
+    srv.stop()
+    srv.extra_env = {**srv.extra_env, "HIERCTL_AUTO_RESUMES": "0"}  # not LEASE itself
+    srv.start()
     with srv.client() as c:
         # paused after day 1 (app/execution/faults.py): running when the scheduler stops
         run_id = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
@@ -283,3 +323,76 @@ def test_run_workers_reuse_freed_memory_instead_of_mapping_it_again() -> None:
         ours = client.submit(_faults_of_big_allocations, pure=False).result()
     assert dask_default > 200 * 100  # ~256 fresh pages a block
     assert ours < 2_000  # the first block's pages, then the heap's own
+
+
+@pytest.fixture
+def healing_cluster(tmp_path) -> Iterator[tuple[DaskCluster, Server]]:
+    """The cluster as docs/service.md and compose.yaml set it up to heal: two workers under
+    a restart policy, on SQLite (the healing is the supervisor's, the same on PostgreSQL)."""
+    with fresh_database("sqlite", tmp_path) as url:
+        dask = DaskCluster(tmp_path, url)
+        srv = Server(tmp_path, database_url=url, extra_args=["--scheduler", dask.address],
+                     env=LEASE)  # fmt: skip
+        try:
+            dask.start_scheduler()
+            dask.start_worker(kept=True)
+            dask.start_worker(kept=True)
+            dask.wait_for_workers(2)
+            srv.start()
+            yield dask, srv
+        finally:
+            srv.stop()
+            dask.stop()
+
+
+def test_a_scheduler_restart_heals_with_no_manual_step(healing_cluster) -> None:
+    """The scheduler crashes (SIGKILL) while a run executes: the run's task records the
+    scheduler's loss, the workers close and their restart policy starts them again, the
+    server reconnects, and its supervisor resumes the run once the scheduler is back. The
+    run succeeds, and what it stored equals a fault-free run of the same config."""
+    dask, srv = healing_cluster
+    assert dask.scheduler is not None
+    with srv.client() as c:
+        # paused after day 1 (app/execution/faults.py): running when the scheduler dies
+        run_id = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
+        wait_for(c, run_id, lambda r: r["progress"]["days_done"] >= 1, timeout=120)
+        dask.scheduler.kill()
+        dask.scheduler.wait()
+        run = wait_for(c, run_id, lambda r: r["status"] != "running", timeout=60)
+        assert run["status"] == "interrupted" and run["progress"]["days_done"] == 1, run
+        (dask.log_dir / "go").touch()  # the resumed run goes on past day 1
+        dask.start_scheduler()
+        back = time.time()
+        ended = ("succeeded", "failed", "cancelled")  # not `interrupted`: it is now
+        run = wait_for(c, run_id, lambda r: r["status"] in ended, timeout=120)
+        assert run["status"] == "succeeded", run["error"]
+        ((started,),) = srv.query("SELECT started_at FROM runs WHERE id = :i", i=run_id)
+        heal_s = _timestamp(started) - back
+        print(f"\ntime to heal: {heal_s:.1f} s from the scheduler's restart to the run "
+              "claimed again")  # fmt: skip
+        events = [(k, json.loads(d) if isinstance(d, str) else d) for k, d in srv.query(
+            "SELECT kind, data FROM events WHERE run_id = :i AND kind IN ('queued', "
+            "'run_finished') ORDER BY id", i=run_id)]  # fmt: skip
+        assert [(k, d["status"], d.get("action"), d.get("cause")) for k, d in events] == [
+            ("queued", "queued", None, None),
+            ("run_finished", "interrupted", "interrupt", "scheduler_lost"),
+            ("queued", "queued", "auto_resume", "scheduler_lost"),
+            ("run_finished", "succeeded", "succeed", None),
+        ]
+        assert [d["day"] for d in c.get(f"/runs/{run_id}/days").json()] == [1, 2, 3]
+        assert all(k.starts >= 2 for k in dask.kept), "both workers were started again"
+        straight = c.post("/runs", json={**RUN, "seed": PAUSED, "days": 3}).json()["id"]
+        assert wait_for(c, straight, finished, timeout=120)["status"] == "succeeded"
+        got, want = _driven(c, run_id), _driven(c, straight)
+        for day, (g, w) in enumerate(zip(got, want, strict=True), start=1):
+            assert g[0] == w[0] and g[1] == w[1], f"day {day}"
+            for gs, ws in zip(g[2], w[2], strict=True):  # Level 0 restored up to round-off
+                np.testing.assert_allclose(gs, ws, atol=0.05, err_msg=f"day {day}")
+
+
+def _timestamp(value: object) -> float:
+    """A stored UTC timestamp (SQLite's text, or a datetime) as seconds since the epoch."""
+    from datetime import UTC, datetime
+
+    when = value if isinstance(value, datetime) else datetime.fromisoformat(str(value))
+    return (when if when.tzinfo else when.replace(tzinfo=UTC)).timestamp()
