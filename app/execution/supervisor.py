@@ -259,7 +259,8 @@ class Supervisor:
                     continue  # resumed, cancelled or deleted meanwhile
             log.warning("run %s: interrupted by the scheduler's loss; resumed automatically "
                         "(%d of %d)", r.id, done + 1, self.auto_resumes)  # fmt: skip
-            self.submit(r.id, r.generation + 1, 0)
+            self.submit(r.id, r.generation + 1, 0, priority=1)  # as a take-over: it was
+            # under way, it goes before the queued runs not yet started
 
     def _forget_lost(self, watched: set[str], began: float) -> None:
         """Cancel and forget our tasks of ``watched`` keys (queued runs, runs whose lease

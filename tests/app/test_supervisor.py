@@ -290,6 +290,7 @@ def test_a_run_the_schedulers_loss_interrupted_resumes_once_a_scheduler_answers(
     row = _row(factory, run_id)
     assert (row.status, row.generation, row.attempt, row.error) == ("queued", 1, 0, None)
     assert client.keys() == [task_key(run_id, 1, 0)]  # at once, as a new generation
+    assert client.submitted[0]["priority"] == 1  # before the runs not yet started
     assert _queued_events(factory, run_id)[-1] == {
         "status": "queued", "action": "auto_resume", "cause": "scheduler_lost", "resumes": 1,
     }  # fmt: skip
