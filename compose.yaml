@@ -3,6 +3,8 @@
 #   docker compose up --build -d      # http://127.0.0.1:8000/ (dashboard), /docs (OpenAPI)
 #   docker compose logs -f api worker
 #   docker compose down               # the database stays in the `pgdata` volume (down -v drops it)
+#   docker compose --profile metrics up -d   # also Prometheus on http://127.0.0.1:9090/,
+#                                            # scraping the API's /metrics every 15 s
 #
 # Every service but postgres runs one image, hierctl:latest, built from ./Dockerfile (hierctl
 # with the `postgres` extra, hence psycopg, and distributed's `dask` command). The API upgrades
@@ -98,6 +100,28 @@ services:
       retries: 6
       start_period: 30s
     restart: unless-stopped
+
+  prometheus:
+    # optional (`--profile metrics`): the API's GET /metrics (docs/service.md, Metrics)
+    image: prom/prometheus:v3.1.0
+    profiles: ["metrics"]
+    configs:
+      - source: prometheus
+        target: /etc/prometheus/prometheus.yml
+    ports:
+      - "127.0.0.1:9090:9090"
+    depends_on:
+      - api
+    restart: unless-stopped
+
+configs:
+  prometheus:
+    content: |
+      scrape_configs:
+        - job_name: hierctl
+          scrape_interval: 15s
+          static_configs:
+            - targets: ["api:8000"]
 
 volumes:
   pgdata:
