@@ -1,11 +1,12 @@
 """Structured logs: one JSON object per line (``hierctl serve --log-format json``).
 
 Each line has ``time`` (UTC, ISO 8601), ``level``, ``logger`` and ``message``, the
-``run_id`` and ``day`` a record carries (the run task and the supervisor pass them as
-``extra``), and ``exception`` with the traceback of a record that has one: what a log
-collector (Loki, Elasticsearch, CloudWatch) indexes without parsing prose. The server's
-own records and uvicorn's go through it; the run tasks' records on the embedded cluster's
-workers and on an external cluster's too, by a worker plugin the server registers.
+``run_id`` and ``day`` a record carries (passed as ``extra``, or the id of a line written
+``"run %s: ..."``, as the supervisor's are), and ``exception`` with the traceback of a
+record that has one: what a log collector (Loki, Elasticsearch, CloudWatch) indexes
+without parsing prose. The server's own records and uvicorn's go through it; the run tasks'
+records on the embedded cluster's workers and on an external cluster's too, by a worker
+plugin the server registers.
 """
 
 from __future__ import annotations
@@ -34,9 +35,22 @@ class JsonFormatter(logging.Formatter):
             value = getattr(record, key, None)
             if value is not None:
                 line[key] = value
+        if "run_id" not in line and (run_id := _run_of(record)) is not None:
+            line["run_id"] = run_id
         if record.exc_info:
             line["exception"] = self.formatException(record.exc_info)
         return json.dumps(line, default=str)
+
+
+def _run_of(record: logging.LogRecord) -> int | None:
+    """The run of a record written as the service writes them, ``"run %s: ..."`` with the
+    id first (the supervisor's lines), when it was not given as ``extra``."""
+    args = record.args
+    if not (isinstance(record.msg, str) and record.msg.startswith("run %s")):
+        return None
+    if isinstance(args, tuple) and args and type(args[0]) is int:
+        return args[0]
+    return None
 
 
 def uvicorn_log_config(level: str) -> dict[str, Any]:

@@ -29,7 +29,10 @@ def test_a_line_is_one_json_object_with_the_run_and_day() -> None:
     assert line["message"] == "run 3: x" and line["logger"] == "hierctl.runner"
     assert (line["level"], line["run_id"], line["day"]) == ("info", 3, 2)
     assert line["time"].endswith("+00:00")
-    assert "run_id" not in json.loads(JsonFormatter().format(_record()))
+    # a line written "run %s: ..." names its run without an extra
+    assert json.loads(JsonFormatter().format(_record()))["run_id"] == 3
+    other = logging.LogRecord("hierctl", logging.INFO, __file__, 1, "day %s", (3,), None)
+    assert "run_id" not in json.loads(JsonFormatter().format(other))
 
 
 def test_a_line_carries_the_traceback() -> None:
