@@ -12,6 +12,9 @@ from app.schemas.types import Count
 
 # Strict at the edge: true is no count, "3" no number, Infinity no time (a 422 each)
 STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+# Faster charging is no battery: from 1e8 %/s a charge takes under the 1e-6 s the route
+# evaluator resolves, so DM1 refused its own plans (a 503 after the planner ran)
+MAX_CHARGE_RATE = 1000.0
 
 
 class PlanNode(BaseModel):
@@ -55,14 +58,22 @@ class PlanEdge(BaseModel):
 class PlanRequest(BaseModel):
     model_config = STRICT
 
-    nodes: list[PlanNode] = Field(..., min_length=2, description="Node kinds; one depot.")
-    edges: list[PlanEdge] = Field(..., description="Every pair of nodes (undirected by default).")
+    nodes: list[PlanNode] = Field(
+        ..., min_length=2, description="Node kinds (a node's id is its index); one depot."
+    )
+    edges: list[PlanEdge] = Field(
+        ...,
+        description="Every pair of nodes once (undirected by default), i and j ids of two "
+        "different nodes.",
+    )
     directed: bool = Field(False, description="Edges are directed: give both (i, j) and (j, i).")
     fleet_size: Count = Field(2, ge=1)
     time_limit: float = Field(..., gt=0, description="Daily time limit [s].")
     battery: float = Field(100.0, gt=0, description="Battery capacity [SOC %].")
-    reserve: float = Field(0.0, ge=0, description="SOC kept at every node.")
-    charge_rate: float = Field(3.0, gt=0, description="Charging rate [SOC %/s].")
+    reserve: float = Field(0.0, ge=0, description="SOC kept at every node; below battery.")
+    charge_rate: float = Field(
+        3.0, gt=0, le=MAX_CHARGE_RATE, description="Charging rate [SOC %/s]."
+    )
     settings: dict[str, Any] = Field(
         default_factory=dict, description="Overrides of the Level 1 settings (DM1's knobs)."
     )

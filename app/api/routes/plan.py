@@ -1,7 +1,8 @@
 """/plan: Level 1 alone (DM1) on a graph the caller gives → π1.
 
-The request is checked here (caps, Level 1 settings); the plan is computed in a planner
-process of its own (app/plan_worker.py), bounded in work, time and memory.
+The request is checked here (caps, the graph, Level 1 settings: a 422 in milliseconds, no
+planner slot taken); the plan is computed in a planner process of its own
+(app/plan_worker.py), bounded in work, time and memory.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pydantic import ValidationError
 
 from app.api.deps import get_settings
 from app.errors import InvalidInput
+from app.plan_compute import problem_of
 from app.schemas.plan import PlanRequest, PlanResponse
 from app.settings import Settings
 from planners.settings import Level1Settings
@@ -48,6 +50,7 @@ async def plan(
     except ValidationError as e:
         field, _, reason = validation_message(e).partition(": ")
         raise InvalidInput(reason, f"settings.{field}" if reason else "settings") from None
+    problem_of(body)  # the graph as the planner needs it: else a 422 on the field at fault
     pool = request.app.state.plan_pool
     out = await pool.run(
         body.model_dump(mode="json"), l1.model_dump(mode="json"), request.is_disconnected
