@@ -94,12 +94,20 @@ def problem_of(body: PlanRequest) -> ProblemData:
 
 
 def compute(
-    body: dict[str, Any], level1: dict[str, Any], labels: int, seconds: float
+    body: dict[str, Any],
+    level1: dict[str, Any],
+    labels: int,
+    seconds: float,
+    since: float | None = None,
 ) -> dict[str, Any]:
-    """The plan of the (validated) request ``body``, as the JSON of a PlanResponse."""
+    """The plan of the (validated) request ``body``, as the JSON of a PlanResponse, within
+    ``labels`` per route search and ``seconds`` from ``since`` (a ``time.monotonic()``,
+    which is one clock for every process of the machine; default: now)."""
     req = PlanRequest.model_validate(body)
     problem = problem_of(req)
     t0 = time.perf_counter()
+    if since is not None:
+        seconds = since + seconds - time.monotonic()
     with work_budget(labels=labels, seconds=seconds) as budget:
         fleet = DecisionMaker1(Level1Settings(**level1)).plan(problem)
     dt = time.perf_counter() - t0

@@ -34,8 +34,8 @@ _CTX = multiprocessing.get_context("forkserver")
 warnings.filterwarnings(
     "ignore", r"'[\w.]+' found in sys\.modules after import", RuntimeWarning, "runpy"
 )
-# what _child passes to app.plan_compute.compute: body, level1, labels, seconds
-ComputeArgs = tuple[dict[str, Any], dict[str, Any], int, float]
+# what _child passes to app.plan_compute.compute: body, level1, labels, seconds, since
+ComputeArgs = tuple[dict[str, Any], dict[str, Any], int, float, float]
 _Handler = Callable[[int, FrameType | None], Any]  # a Python-level signal handler
 POLL_S = 0.02  # how often a waiting request looks at its planner and its client
 RETRY_AFTER_S = 5
@@ -129,13 +129,17 @@ class PlanPool:
         if len(self.running) >= s.plan_concurrency:
             raise Busy(f"{s.plan_concurrency} plans are being computed; retry later")
         recv, send = _CTX.Pipe(duplex=False)
-        args: ComputeArgs = (body, level1, s.plan_work_labels, s.plan_work_s)
+        # Both budgets count from here, on the one monotonic clock of the machine: the soft
+        # one from the child's own start would leave less than plan_timeout_s − plan_work_s
+        # to the hard one by what the fork and the child's set-up took (more under load).
+        since = time.monotonic()
+        args: ComputeArgs = (body, level1, s.plan_work_labels, s.plan_work_s, since)
         proc = _CTX.Process(target=_child, args=(send, args, s.plan_memory_mb << 20), daemon=True)
         self.running.add(proc)
         try:
             await run_in_threadpool(proc.start)
             send.close()
-            kind, value = await self._wait(proc, recv, is_disconnected)
+            kind, value = await self._wait(proc, recv, is_disconnected, since)
         finally:
             self.running.discard(proc)
             if proc.is_alive():
@@ -156,8 +160,9 @@ class PlanPool:
         proc: multiprocessing.process.BaseProcess,
         recv: Connection,
         is_disconnected: Callable[[], Awaitable[bool]],
+        since: float,
     ) -> tuple[str, Any]:
-        deadline = time.monotonic() + self.settings.plan_timeout_s
+        deadline = since + self.settings.plan_timeout_s
         while True:
             dead = False
             if recv.poll():

@@ -7,7 +7,9 @@
    customers served, then least tour time, under the upper bounds T̂, Ê.
 4. Improvement: relocate / swap moves of customers between groups, each judged by
    exact re-solves of the two groups involved, first improvement accepted, within a
-   deterministic work budget (labels the exact re-solves expand).
+   deterministic work budget (labels the exact re-solves expand); inside a router
+   work budget with a deadline (POST /plan) it also stops, with the groups it has, once
+   the deadline has passed.
 Every plan is checked with the independent evaluator before it is returned.
 """
 
@@ -21,7 +23,7 @@ from planners.forecast import forecast
 from planners.problem import NodeKind, ProblemData
 from planners.reach import unservable_customers
 from planners.route_eval import evaluate_plan
-from planners.routing import Route, distribute_charge, route_group
+from planners.routing import Route, distribute_charge, out_of_time, route_group
 from planners.settings import Level1Settings
 from planners.signals import EdgeBounds, FleetPlan, Stop, VehiclePlan, VehicleState
 
@@ -292,7 +294,9 @@ class DecisionMaker1:
             ]  # fmt: skip
             # (gain, from a, the customer(s) moved, the one swapped back or None, to b)
             for _, a, moved, back, b in tries:
-                if budget <= 0:
+                # out of time: the plan so far is the answer (a re-solve past the deadline
+                # is a cut search, a beam each: hundreds of them ran seconds past it)
+                if budget <= 0 or out_of_time():
                     break
                 us = moved if isinstance(moved, tuple) else (moved,)
                 ga = [x for x in groups[a] if x not in us] + ([back] if back is not None else [])

@@ -108,6 +108,15 @@ class WorkBudget:
 _BUDGET: ContextVar[WorkBudget | None] = ContextVar("routing_budget", default=None)
 
 
+def out_of_time() -> bool:
+    """Whether the deadline of the :func:`work_budget` in force has passed (recorded as its
+    bound, as a search would); False outside one. For the work around the searches that a
+    plan may leave undone, e.g. DM1's improvement, whose re-solves past the deadline would
+    each still run a search to its first set and a beam."""
+    budget = _BUDGET.get()
+    return budget is not None and budget.deadline is not None and budget.exceeded(0)
+
+
 @contextmanager
 def work_budget(labels: int | None = None, seconds: float | None = None) -> Iterator[WorkBudget]:
     """Bound every :func:`route_group` search in this context (thread, task) by ``labels``

@@ -106,10 +106,12 @@ class PlanResponse(BaseModel):
     total_time: float
     solve_s: float
     optimal: bool = Field(
-        description="Every route is the exact optimum of its vehicle's group: no route search "
-        "stopped at the server's work budget (DM1's clustering is a heuristic either way)."
+        description="Every route is the exact optimum of its vehicle's group: neither a route "
+        "search nor DM1's improvement of the groups stopped at the server's work budget "
+        "(DM1's clustering is a heuristic either way)."
     )
     bound: Literal["labels", "seconds"] | None = Field(
-        description="The work bound a route search stopped at (plan_work_labels per search, "
-        "plan_work_s per plan); null when optimal."
+        description="The first work bound the plan reached (plan_work_labels per route "
+        "search, plan_work_s per plan: past it every search and the improvement stop at "
+        "their best so far); null when optimal."
     )

@@ -9,7 +9,7 @@ from planners.dm1 import DecisionMaker1
 from planners.instances import random_instance
 from planners.problem import ProblemData
 from planners.route_eval import evaluate_plan
-from planners.routing import route_group
+from planners.routing import route_group, work_budget
 from planners.settings import Level1Settings
 from planners.signals import EdgeBounds, VehicleState
 
@@ -157,6 +157,31 @@ def test_improvement_budget_counts_labels_and_more_work_serves_more() -> None:
     assert served[0] < served[1] < served[2]
     route = route_group(problem, list(problem.customers[:6]))
     assert route.work > 0
+
+
+def test_the_improvement_stops_at_the_work_budgets_deadline(monkeypatch) -> None:
+    """Past the deadline of a router work budget DM1 re-solves no group: its plan is the
+    clustering's routes (each a cut search); without a deadline, the plan as before."""
+    problem, _ = random_instance(4, n_customers=12, bounds="prior", time_limit=80.0)
+    dm = DecisionMaker1(Level1Settings(improvement_budget=200_000))
+    searches: list[int] = []
+
+    def counted(*args, **kwargs):
+        searches.append(1)
+        return route_group(*args, **kwargs)
+
+    monkeypatch.setattr("planners.dm1.route_group", counted)
+    free = dm.plan(problem)
+    improved = len(searches)
+    with work_budget(labels=10**9) as no_deadline:
+        assert dm.plan(problem) == free and no_deadline.reached is None
+    searches.clear()
+    with work_budget(seconds=0.0) as late:
+        cut = dm.plan(problem)
+    assert late.reached == "seconds"
+    assert len(searches) == problem.fleet_size < improved  # one search per vehicle, no more
+    assert all(evaluate_plan(problem, p).feasible for p in cut.plans)
+    assert cut.n_served < free.n_served  # this instance needs the moves (test above)
 
 
 def _bounds(problem: ProblemData, lo: float) -> EdgeBounds:
