@@ -8,6 +8,24 @@ import re
 # client's business
 _PATH = re.compile(r"(?:[A-Za-z]:)?(?:[\\/][\w.+@~-]+){2,}[\\/]?")
 REASON_MAX = 300
+# What an error may echo of the input: one value (a key, a string) and a whole message (whose
+# echoes the lower layers format, e.g. sim's `unknown 'x'`, which cannot use shorten). Before
+# this a 500 kB bad string came back twice, in detail and in errors: a 1 MB 422.
+ECHO_MAX = 200
+MESSAGE_MAX = 600
+
+
+def shorten(text: str, limit: int = ECHO_MAX, keep_end: int = 0) -> str:
+    """``text`` as an error message may echo it: whole up to ``limit`` characters, else its
+    first ``limit − keep_end`` characters, its length and its last ``keep_end`` characters
+    (``abc…(500000 characters)``; a message keeps its end: ``…(500061 characters)…xyz';
+    choose one of …``). The one helper for every echo of the input: values where the
+    service formats them, messages and field paths where the API writes an error body
+    (app/api/errors.py)."""
+    if len(text) <= limit:
+        return text
+    head, tail = text[: limit - keep_end], text[len(text) - keep_end :] if keep_end else ""
+    return f"{head}…({len(text)} characters)" + (f"…{tail}" if tail else "")
 
 
 def public_reason(text: str | None) -> str | None:
@@ -16,8 +34,7 @@ def public_reason(text: str | None) -> str | None:
     if text is None:
         return None
     first = text.strip().splitlines()[0] if text.strip() else ""
-    first = _PATH.sub("<path>", first)
-    return first if len(first) <= REASON_MAX else first[: REASON_MAX - 1] + "…"
+    return shorten(_PATH.sub("<path>", first), REASON_MAX)
 
 
 class ApiError(Exception):

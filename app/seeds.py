@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from app.errors import shorten
+
 MAX_SEEDS = 100_000  # a typo like 0-10000000000 is refused before a set of it is built
 
 
@@ -15,10 +17,10 @@ def parse_seeds(text: str) -> list[int]:
             a = int(lo)
             b = int(hi) if sep else a
         except ValueError:
-            raise ValueError(f"{part!r} is not a seed or a range like 0-9") from None
+            raise ValueError(f"{shorten(part)!r} is not a seed or a range like 0-9") from None
         if a < 0 or b < a:
-            raise ValueError(f"{part!r} is not a range of seeds ≥ 0")
+            raise ValueError(f"{shorten(part)!r} is not a range of seeds ≥ 0")
         ranges.append((a, b))
     if sum(b - a + 1 for a, b in ranges) > MAX_SEEDS:
-        raise ValueError(f"{text!r} names more than {MAX_SEEDS} seeds")
+        raise ValueError(f"{shorten(text)!r} names more than {MAX_SEEDS} seeds")
     return sorted({s for a, b in ranges for s in range(a, b + 1)})

@@ -23,7 +23,7 @@ from starlette.exceptions import HTTPException
 from starlette.routing import Match
 
 from app.db.session import db_reason
-from app.errors import ApiError, public_reason
+from app.errors import ECHO_MAX, MESSAGE_MAX, ApiError, public_reason, shorten
 
 RETRY_AFTER_S = 5  # what a 503 asks the client to wait: a busy timeout has already passed
 log = logging.getLogger("hierctl.api")
@@ -41,7 +41,21 @@ class ErrorBody(BaseModel):
     errors: list[FieldError]
 
 
+def public_field(parts: Sequence[Any]) -> str:
+    """A dotted field path whose parts (keys of the input among them) are cut to ECHO_MAX."""
+    return ".".join(shorten(str(p)) for p in parts)
+
+
+def public_message(reason: str) -> str:
+    """A reason cut to MESSAGE_MAX, its end kept (where a hint such as the choices is): the
+    echoes that the lower layers write into their messages (sim's `unknown 'x'`, IPOPT's
+    `rejects x = 'y'`) are bounded here."""
+    return shorten(reason, MESSAGE_MAX, keep_end=ECHO_MAX)
+
+
 def body(reason: str, field: str | None = None) -> dict[str, Any]:
+    reason = public_message(reason)
+    field = None if field is None else public_field(field.split("."))
     return {"detail": f"{field}: {reason}" if field else reason,
             "errors": [{"field": field, "reason": reason}]}  # fmt: skip
 
@@ -69,15 +83,19 @@ def _field(loc: Sequence[Any]) -> str:
     parts = [str(p) for p in loc]
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
-    return ".".join(parts) or "body"
+    return public_field(parts) or "body"
 
 
 def _error(e: dict[str, Any]) -> dict[str, str]:
     if e.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
         where = e["loc"][1] if len(e["loc"]) > 1 else "?"
         why = (e.get("ctx") or {}).get("error", e["msg"])
-        return {"field": "body", "reason": f"invalid JSON at character {where}: {why}"}
-    return {"field": _field(e["loc"]), "reason": str(e["msg"]).removeprefix("Value error, ")}
+        return {
+            "field": "body",
+            "reason": public_message(f"invalid JSON at character {where}: {why}"),
+        }
+    reason = public_message(str(e["msg"]).removeprefix("Value error, "))
+    return {"field": _field(e["loc"]), "reason": reason}
 
 
 def install(app: FastAPI) -> None:

@@ -234,6 +234,54 @@ def test_nonsense_and_resource_exhausting_configs_are_422(app_server, path, body
         assert c.get("/runs").json()["total"] == runs  # accepted nothing
 
 
+BIG = "x" * 500_000  # issue 34: such a string came back twice, a 1 MB 422 (2 MB for IPOPT's)
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "field", "reason"),
+    [
+        # the echo in sim's message (`unknown 'x…'`), cut where the API writes the body
+        ("/runs", {"preset": BIG}, "preset", "; choose one of "),
+        # a key of the input in the field's path
+        ("/runs", {"config": {"world": {BIG: 1}}}, "config.world.x", "Extra inputs"),
+        ("/runs", {"config": {BIG: 1}}, "config.x", "Extra inputs"),
+        # the key in Level 0's message (IPOPT rejects <key> = 1: ...) and in the path
+        ("/runs", {"config": {"level0": {"ipopt_options": {BIG: 1}}}}, "config.level0.", "IPOPT"),
+        ("/plan", {**plan_graph(3), BIG: 1}, "x", "Extra inputs"),
+        ("/plan", {**plan_graph(3), "settings": {BIG: 1}}, "settings.x", "Extra inputs"),
+        ("/plan", {**plan_graph(3), "settings": {"charge_policy": BIG}}, "settings.", "lazy"),
+        ("/plan", {**plan_graph(3), "nodes": [{"kind": BIG}]}, "nodes.0.kind", "Input should"),
+        # the app's own echo (app/seeds.py)
+        ("/studies", {"seeds": BIG}, "seeds", "is not a seed"),
+    ],
+)
+def test_a_500_kb_bad_value_is_echoed_in_a_few_hundred_characters(
+    app_server, path, body, field, reason
+) -> None:
+    with app_server.client() as c:
+        r = c.post(path, json=body)
+    assert r.status_code == 422, r.text[:1000]
+    assert len(r.content) < 4096, len(r.content)
+    err = r.json()["errors"][0]
+    assert err["field"].startswith(field), err
+    assert reason in err["reason"], err
+    assert r.json()["detail"].startswith(f"{err['field']}: ")
+    for text in (err["field"], err["reason"]):
+        if BIG[:1000] in text or "characters)" in text:  # an echo, cut, with its length
+            assert "characters)" in text and BIG[:1000] not in text, text
+
+
+def test_a_short_bad_value_is_echoed_whole(app_server) -> None:
+    with app_server.client() as c:
+        r = c.post("/runs", json={"preset": "nope"})
+        assert r.json()["errors"][0]["field"] == "preset"
+        assert r.json()["errors"][0]["reason"].startswith("unknown 'nope'; choose one of ")
+        r = c.post("/runs", json={"config": {"world": {"colour": "red"}}})
+        assert r.json()["errors"][0]["field"] == "config.world.colour"
+        r = c.post("/studies", json={"seeds": "1-x"})
+        assert r.json()["errors"][0]["reason"] == "'1-x' is not a seed or a range like 0-9"
+
+
 def test_an_infinite_time_limit_is_422(app_server) -> None:
     raw = json.dumps(plan_graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
     with app_server.client() as c:

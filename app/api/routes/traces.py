@@ -18,7 +18,7 @@ from app import runs as ops
 from app.api.deps import PathInt, get_db
 from app.db.models import DB_INT_MAX, PlanRow, TraceRow
 from app.db.store import TRACE_FIELDS, unpack_trace
-from app.errors import InvalidInput, NotFound
+from app.errors import InvalidInput, NotFound, shorten
 from app.schemas.traces import Pi1, TraceOut
 from sim.results import Array, plain
 
@@ -31,7 +31,8 @@ def _fields(spec: str | None) -> list[str]:
     names = [f.strip() for f in spec.split(",") if f.strip()]
     bad = [f for f in names if f not in TRACE_FIELDS]
     if bad:
-        raise InvalidInput(f"unknown {bad}; choose from {', '.join(TRACE_FIELDS)}", "fields")
+        unknown = shorten(str(bad))  # the query string's own, up to h11's 16 kB
+        raise InvalidInput(f"unknown {unknown}; choose from {', '.join(TRACE_FIELDS)}", "fields")
     return names if "t" in names else ["t", *names]
 
 
