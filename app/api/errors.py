@@ -26,6 +26,8 @@ from app.db.session import db_reason
 from app.errors import ECHO_MAX, MESSAGE_MAX, ApiError, public_reason, shorten
 
 RETRY_AFTER_S = 5  # what a 503 asks the client to wait: a busy timeout has already passed
+# errors a 422 lists, then how many more: a 400 kB list of 200000 bad items was a 37 MB 422
+MAX_ERRORS = 20
 log = logging.getLogger("hierctl.api")
 
 
@@ -86,7 +88,7 @@ def _field(loc: Sequence[Any]) -> str:
     return public_field(parts) or "body"
 
 
-def _error(e: dict[str, Any]) -> dict[str, str]:
+def _error(e: dict[str, Any]) -> dict[str, str | None]:
     if e.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
         where = e["loc"][1] if len(e["loc"]) > 1 else "?"
         why = (e.get("ctx") or {}).get("error", e["msg"])
@@ -133,6 +135,10 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [_error(e) for e in exc.errors()]
-        detail = "; ".join(f"{e['field']}: {e['reason']}" for e in errors)
+        found = exc.errors()
+        errors = [_error(e) for e in found[:MAX_ERRORS]]
+        if len(found) > MAX_ERRORS:
+            errors.append({"field": None, "reason": f"and {len(found) - MAX_ERRORS} more errors"})
+        detail = "; ".join(f"{e['field']}: {e['reason']}" if e["field"] else str(e["reason"])
+                           for e in errors)  # fmt: skip
         return JSONResponse({"detail": detail, "errors": errors}, status_code=422)

@@ -282,6 +282,20 @@ def test_a_short_bad_value_is_echoed_whole(app_server) -> None:
         assert r.json()["errors"][0]["reason"] == "'1-x' is not a seed or a range like 0-9"
 
 
+def test_a_422_lists_its_first_errors_and_counts_the_rest(app_server) -> None:
+    """10000 bad nodes in a 50 kB body: 20 errors and a count, not 10000 errors (a 400 kB
+    body of 200000 was a 37 MB 422)."""
+    raw = '{"nodes": [' + ",".join(["1"] * 10_000) + '], "edges": [], "time_limit": 1}'
+    with app_server.client() as c:
+        r = c.post("/plan", content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422 and len(r.content) < 8192, len(r.content)
+    errors = r.json()["errors"]
+    assert [e["field"] for e in errors[:20]] == [f"nodes.{k}" for k in range(20)]
+    assert errors[20:] == [{"field": None, "reason": "and 9980 more errors"}]
+    assert r.json()["detail"].startswith("nodes.0: ")
+    assert r.json()["detail"].endswith("; and 9980 more errors")
+
+
 def test_an_infinite_time_limit_is_422(app_server) -> None:
     raw = json.dumps(plan_graph(3)).replace('"time_limit": 300.0', '"time_limit": Infinity')
     with app_server.client() as c:
