@@ -9,6 +9,7 @@ when the server stops, is killed. At most ``plan_concurrency`` run at once per s
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import multiprocessing
 import resource
@@ -57,6 +58,11 @@ class PlanFailed(ApiError):
 
 def _child(conn: Connection, args: ComputeArgs, memory_bytes: int) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    # One plan, then the process ends: the cyclic collector, back on after each search
+    # (planners.routing pauses it), would walk the millions of labels the search allocated
+    # (they form no cycles; reference counting frees them), 0.35 s of CPU after an 8 s
+    # search and so past the soft deadline, several times that under load
+    gc.disable()
     from app.plan_compute import compute
 
     try:
