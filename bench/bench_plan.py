@@ -15,9 +15,10 @@ nothing) with ``HIERCTL_PLAN_WORK_S`` and ``HIERCTL_PLAN_TIMEOUT_S`` from the op
 idle, then under load: ``--burners`` processes spinning on the CPU beside the server (4: a
 load of ≥ 4 on a 2-core machine; the 1-min load average is printed), and the malformed
 graphs once more while two long plans hold both plan slots. Writes section ``plan`` of
-docs/benchmarks.md.
+docs/benchmarks.md (``plan-20-30`` for ``--work-s 20 --timeout-s 30``, the defaults).
 
     .venv/bin/python bench/bench_plan.py                       # about 3 min
+    .venv/bin/python bench/bench_plan.py --work-s 20 --timeout-s 30   # about 6 min
     .venv/bin/python bench/bench_plan.py --repeat 1 --no-write  # quick look
 """
 
@@ -203,7 +204,8 @@ def main() -> None:
     loads = ", ".join(f"{k} {v:.1f}" for k, v in load.items())
     md = "\n".join(
         [
-            "## POST /plan at its limits (bench/bench_plan.py)",
+            f"## POST /plan at its limits, {args.work_s:g} s / {args.timeout_s:g} s "
+            "(bench/bench_plan.py)",
             "",
             machine_line(),
             "",
@@ -232,7 +234,8 @@ def main() -> None:
     )
     print(md)
     if not args.no_write:
-        write_section("plan", md)
+        default = (args.work_s, args.timeout_s) == (2.0, 10.0)
+        write_section("plan" if default else f"plan-{args.work_s:g}-{args.timeout_s:g}", md)
 
 
 if __name__ == "__main__":
