@@ -4,7 +4,7 @@ Two kinds of figures, each from where it is true:
 
 - this server process's own: HTTP latency by method, route (its template, e.g.
   ``/api/v1/runs/{run_id}``: bounded labels) and status; the write line of app/admission.py
-  (writes handled now, waiting, turned away);
+  (writes handled now, waiting, turned away); ``POST /plan``'s computations by outcome;
 - the database's, read at each scrape (every process that serves the database agrees on
   them, whichever is scraped): runs by status (``status="queued"`` is the queue depth), and,
   since this process started, each finished day's wall time (a histogram) and the runs'
@@ -153,6 +153,14 @@ class Metrics:
             "hierctl_http_request_duration_seconds",
             "HTTP requests by method, route template and status.",
             ["method", "route", "status"],
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
+        self.plans = Histogram(
+            "hierctl_plan_duration_seconds",
+            "POST /plan computations by outcome: optimal; stopped at a work bound (labels, "
+            "seconds) with the best plan so far; busy (429), failed (503), invalid (422).",
+            ["outcome"],
             buckets=LATENCY_BUCKETS,
             registry=self.registry,
         )

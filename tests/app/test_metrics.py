@@ -62,3 +62,16 @@ def test_an_unknown_path_is_one_label(app_server: InProcess) -> None:
         (("method", "GET"), ("route", "<unmatched>"), ("status", "404")),
     )
     assert now[key] >= 3
+
+
+def test_a_plan_is_counted_by_its_outcome(app_server: InProcess) -> None:
+    from tests.app.plan_bodies import plan_graph
+
+    with app_server.client() as c:
+        base = _samples(c.get("http://testserver/metrics").text)
+        r = c.post("/plan", json=plan_graph(4, 1))
+        assert r.status_code == 200, r.text
+        now = _samples(c.get("http://testserver/metrics").text)
+    outcome = r.json()["bound"] or "optimal"
+    key = ("hierctl_plan_duration_seconds_count", (("outcome", outcome),))
+    assert now[key] - base.get(key, 0.0) == 1

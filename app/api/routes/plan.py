@@ -7,14 +7,16 @@ planner slot taken); the plan is computed in a planner process of its own
 
 from __future__ import annotations
 
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request
 from pydantic import ValidationError
 
 from app.api.deps import get_settings
-from app.errors import InvalidInput
+from app.errors import ApiError, InvalidInput
 from app.plan_compute import problem_of
+from app.plan_worker import Busy, PlanFailed
 from app.schemas.plan import PlanRequest, PlanResponse
 from app.settings import Settings
 from planners.settings import Level1Settings
@@ -51,8 +53,16 @@ async def plan(
         field, _, reason = validation_message(e).partition(": ")
         raise InvalidInput(reason, f"settings.{field}" if reason else "settings") from None
     problem_of(body)  # the graph as the planner needs it: else a 422 on the field at fault
-    pool = request.app.state.plan_pool
-    out = await pool.run(
-        body.model_dump(mode="json"), l1.model_dump(mode="json"), request.is_disconnected
-    )
-    return PlanResponse.model_validate(out)
+    pool, plans = request.app.state.plan_pool, request.app.state.metrics.plans
+    t0 = time.perf_counter()
+    try:
+        out = await pool.run(
+            body.model_dump(mode="json"), l1.model_dump(mode="json"), request.is_disconnected
+        )
+    except ApiError as e:
+        outcome = {Busy: "busy", PlanFailed: "failed"}.get(type(e), "invalid")
+        plans.labels(outcome).observe(time.perf_counter() - t0)
+        raise
+    answer = PlanResponse.model_validate(out)
+    plans.labels(answer.bound or "optimal").observe(time.perf_counter() - t0)
+    return answer
