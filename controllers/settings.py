@@ -122,9 +122,10 @@ class Level0Settings(BaseModel):
         "'ipopt' = the same NLP solved to convergence every step.",
     )
     qp_solver: QpSolver = Field(
-        "qpoases",
-        description="QP solver of the 'rti' back end; 'daqp' (the daqp package) hot-starts "
-        "each QP from the previous step's active set, qpOASES solving what it fails.",
+        "daqp",
+        description="QP solver of the 'rti' back end; 'daqp' (the default, the daqp "
+        "package) hot-starts each QP from the previous step's active set, qpOASES solving "
+        "what it fails; 'qpoases' alone (the fused CasADi call) was the default before.",
     )
     rti_iterations: int = Field(1, ge=1, le=20, description="SQP iterations per control step.")
     rti_first_iterations: int = Field(
