@@ -6,13 +6,13 @@ Records every LMPC solve of DAYS days of the `paper` preset (its start w, parame
 speed limit, SQP iterations, the result, and the departures at which the LMPC is reset), then
 replays the sequence on each back end and compares the result with the recorded qpOASES one:
 
-- qpOASES, the default: the fused linearisation + QP call through its buffer (the replay
-  should give back the recorded numbers; it times the default path);
+- qpOASES (``qp_solver = "qpoases"``, the recording's): the fused linearisation + QP call
+  through its buffer (the replay should give back the recorded numbers);
 - DAQP (a dual active-set solver for dense QPs) on the same condensed QP, the LMPC's
-  ``qp_solver = "daqp"``: the linearisation one CasADi call into preallocated arrays, DAQP's
-  workspace hot-started from the previous QP's active set along an edge, qpOASES on the
-  fused call for a QP DAQP fails (counted); run alternately with qpOASES, twice each, the
-  lower CPU of each kept (a shared machine);
+  ``qp_solver = "daqp"``, the default: the linearisation one CasADi call into preallocated
+  arrays, DAQP's workspace hot-started from the previous QP's active set along an edge,
+  qpOASES on the fused call for a QP DAQP fails (counted); run alternately with qpOASES,
+  twice each, the lower CPU of each kept (a shared machine);
 - HPIPM (a Riccati interior-point solver) on the same QP lifted stage by stage: the states
   kept as variables with the Euler dynamics as equality rows, λ, σ, ε as inputs of the last
   stage carried into the terminal state. Linearised at the simulated states of w (zero
@@ -72,7 +72,9 @@ def record(days: int) -> list[Solve | int]:
 
     LMPC.solve, LMPC.reset = recording_solve, recording_reset  # type: ignore[method-assign]
     try:
-        run(preset("paper").with_overrides(days=days))
+        cfg = preset("paper")
+        qpoases = {**cfg.level0.model_dump(), "qp_solver": "qpoases"}  # the reference answers
+        run(cfg.with_overrides(days=days, level0=qpoases))
     finally:
         LMPC.solve, LMPC.reset = solve, reset  # type: ignore[method-assign]
     return seq
@@ -234,17 +236,17 @@ def replay_hpipm(seq: list[Solve | int], s: Level0Settings) -> tuple[list, float
 
 
 def main(days: int = 1) -> None:
-    s = Level0Settings()
+    s = Level0Settings(qp_solver="qpoases")
     seq = record(days)
     solves = [r for r in seq if not isinstance(r, int)]
     print(f"recorded {len(solves)} LMPC solves over {days} paper day(s)", flush=True)
     daqp = Level0Settings(qp_solver="daqp")
     fallbacks: list[int] = []
     # alternately, twice each: the lower CPU of each (other jobs share the machine)
-    runs = {"qpOASES (default, fused buffer call)": [], "DAQP (qp_solver 'daqp')": []}
+    runs = {"qpOASES (qp_solver 'qpoases', fused buffer call)": [], "DAQP (the default)": []}
     for _ in range(2):
-        runs["qpOASES (default, fused buffer call)"].append(replay_lmpc(seq, s))
-        runs["DAQP (qp_solver 'daqp')"].append(replay_lmpc(seq, daqp, fallbacks))
+        runs["qpOASES (qp_solver 'qpoases', fused buffer call)"].append(replay_lmpc(seq, s))
+        runs["DAQP (the default)"].append(replay_lmpc(seq, daqp, fallbacks))
     best = {name: min(r, key=lambda oc: oc[1]) for name, r in runs.items()}
     backends = {
         **{name: (lambda oc=oc: oc) for name, oc in best.items()},
@@ -271,10 +273,10 @@ def main(days: int = 1) -> None:
         machine_line(),
         "",
         f"The LMPC solves of {days} `paper` day(s) ({len(solves)} control steps, P_E 0.95), "
-        "recorded with the default qpOASES and replayed in order on each back end, one LMPC per "
-        "vehicle (the departures' resets included). Largest Δw = the largest difference of the "
-        "solution from the recorded one (inputs, λ, σ, ε), over the steps both solved; CPU per "
-        "control step "
+        'recorded on qpOASES (`qp_solver = "qpoases"`) and replayed in order on each back '
+        "end, one LMPC per vehicle (the departures' resets included). Largest Δw = the "
+        "largest difference of the solution from the recorded one (inputs, λ, σ, ε), over "
+        "the steps both solved; CPU per control step "
         "(the first step of an edge takes 8 SQP iterations, the others 1). HPIPM takes the "
         "QP lifted stage by stage (module docstring) and is called directly: inside the fused "
         "MX Function CasADi 3.8.2's interface segfaults. DAQP through CasADi's own conic "

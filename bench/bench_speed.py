@@ -4,9 +4,10 @@ Run: .venv/bin/python -m bench.bench_speed [DAYS] [ROUNDS]   (writes section `sp
 docs/benchmarks.md)
 
 Runs the `paper` preset (P_E 0.95) in five configurations, alternately in one process, ROUNDS
-times each: the default (batch OCP on fatrop with DM0's plan cache, the router's label loops
-compiled), IPOPT without the cache (the default before issue 32), fatrop without the cache,
-the default with the LMPC's QP on DAQP, and the default with the label loops interpreted
+times each: the default (batch OCP on fatrop with DM0's plan cache, the LMPC's QP on DAQP,
+the router's label loops compiled), IPOPT without the cache on qpOASES (the default before
+issue 32), fatrop without the cache, the default with the LMPC's QP on qpOASES alone, and the
+default with the label loops interpreted
 (planners/native.py's reference path). Prints and
 records the CPU time of each run (robust to other jobs on a shared machine), the ratios, and
 the split of the time between the solvers (IPOPT or fatrop inside the batch solve, one SQP
@@ -42,12 +43,13 @@ from sim.results import RunResult, to_dict
 
 TARGET_S = 12.0
 # name: (Level 0 overrides of the default, router's label loops compiled)
-DEFAULT = "default (fatrop + plan cache)"
+DEFAULT = "default (fatrop + plan cache + DAQP)"
+BEFORE = {"batch_solver": "ipopt", "batch_cache": False, "qp_solver": "qpoases"}
 CONFIGS: dict[str, tuple[dict[str, object], bool]] = {
     DEFAULT: ({}, True),
-    "IPOPT, no cache (before issue 32)": ({"batch_solver": "ipopt", "batch_cache": False}, True),
+    "IPOPT, no cache, qpOASES (before issue 32)": (BEFORE, True),
     "fatrop, no cache": ({"batch_cache": False}, True),
-    "default + DAQP": ({"qp_solver": "daqp"}, True),
+    "default on qpOASES (before DAQP)": ({"qp_solver": "qpoases"}, True),
     "label loops interpreted": ({}, False),
 }
 QP = "LMPC SQP iteration"
@@ -171,9 +173,10 @@ def main(days: int = 20, rounds: int = 1) -> None:
         machine_line(),
         "",
         f"The `paper` preset, {days} days, P_E 0.95, traces recorded; the default (batch OCP "
-        "on fatrop with DM0's plan cache, the router's label loops compiled), IPOPT without "
-        "the cache (the default before issue 32), fatrop without the cache, the default with "
-        'the LMPC\'s QP on DAQP (`qp_solver = "daqp"`) and with the label loops '
+        "on fatrop with DM0's plan cache, the LMPC's QP on DAQP, the router's label loops "
+        "compiled), IPOPT without the cache on qpOASES (the default before issue 32), fatrop "
+        "without the cache, the default with the LMPC's QP on qpOASES (`qp_solver = "
+        '"qpoases"`) and with the label loops '
         f"interpreted, alternately in one process, {rounds} round(s) each; the table shows "
         "each one's lowest CPU time. *Batch NLP solver* = CPU inside the IPOPT or fatrop "
         "call; *LMPC QP* = CPU inside the LMPC's SQP iterations (linearisation and QP: "
