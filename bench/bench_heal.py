@@ -231,7 +231,9 @@ def main(argv: list[str] | None = None) -> int:
           f"resumes, {takeovers} runs taken over in their last queueing; {chaos_s:.0f} s "
           f"(fault-free {base_s:.0f} s); time to heal {heal}")  # fmt: skip
     assert all(v == "succeeded" for v in base.values()), base
-    md = f"""`bench/bench_heal.py`: {args.runs} `small` runs of {args.days} days on a loopback
+    md = f"""## A study that heals: worker kills and a scheduler restart (bench/bench_heal.py)
+
+`bench/bench_heal.py`: {args.runs} `small` runs of {args.days} days on a loopback
 cluster (a scheduler, two workers under a restart policy, no `--death-timeout`), SQLite, lease
 3 s; once without faults, then the same configs with a worker process SIGKILLed every
 {args.kill_every:g} s and the scheduler SIGKILLed at {args.restart_at:g} s and started

@@ -90,3 +90,29 @@ def test_a_study_retry_answers_as_the_first_request(app_server: InProcess) -> No
         assert c.post("/studies", json=STUDY).status_code == 200
         r = c.post("/studies", json={**STUDY, "days": 2}, headers={"Idempotency-Key": "study-1"})
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "Idempotency-Key"
+
+
+def test_a_stored_run_is_a_202_even_if_its_submission_cannot_reach_the_database(
+    app_server: InProcess,
+) -> None:
+    """Once the run is committed the answer is a 202 whatever follows: the supervisor's
+    quick submission finding no free connection (a burst) leaves it to the next tick."""
+    from sqlalchemy.exc import TimeoutError as PoolTimeout
+
+    supervisor = app_server._client.app.state.supervisor  # type: ignore[attr-defined]
+    real = supervisor.submit_queued
+
+    def exhausted(run_id: int) -> None:
+        raise PoolTimeout("QueuePool limit of size 10 overflow 10 reached")
+
+    supervisor.submit_queued = exhausted
+    try:
+        with app_server.client() as c:
+            before = _total(c)
+            r = c.post("/runs", json=RUN)
+            assert r.status_code == 202, r.text
+            assert _total(c) == before + 1
+            run = c.get(f"/runs/{r.json()['id']}").json()
+    finally:
+        supervisor.submit_queued = real
+    assert run["status"] in ("queued", "running", "succeeded")

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Response
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from app import idempotency
@@ -19,6 +20,7 @@ from app.settings import Settings
 from app.status import RunStatus
 
 router = APIRouter(prefix="/runs", tags=["runs"])
+log = logging.getLogger("hierctl.api")
 
 Db = Annotated[Session, Depends(get_db)]
 Cfg = Annotated[Settings, Depends(get_settings)]
@@ -66,9 +68,20 @@ def create_run(
         if key is None or not (done := idempotency.prior(db, _CREATE, key, digest)):
             raise
         return _replayed(done, response, db)
-    supervisor.submit_queued(run.id)
+    # the run is stored: from here nothing may turn the answer into an error (a 503 here
+    # would tell the client that nothing was created), and nothing needs the database
+    _submit_soon(supervisor, run.id)
     _accepted(response, run.id)
-    return ops.run_out(run)
+    return ops.run_out(run, (0, None))  # a new run: no day stored yet
+
+
+def _submit_soon(supervisor: Supervisor, run_id: int) -> None:
+    """Hand the queued run to the cluster now; if that cannot read the database (its pool
+    exhausted, the database away), the supervisor's next tick submits it."""
+    try:
+        supervisor.submit_queued(run_id)
+    except SQLAlchemyError as e:
+        log.warning("run %s: queued; submitted at the supervisor's next tick (%s)", run_id, e)
 
 
 def _replayed(done: idempotency.Prior, response: Response, db: Session) -> RunOut:
