@@ -246,9 +246,10 @@ class LMPC:
         np.subtract(lbw, w, out=self._bl[:nw])
         np.subtract(ubg, self._g, out=self._bu[nw:])
         np.subtract(lbg, self._g, out=self._bl[nw:])
-        # DAQP's infinity is a finite 1e30: inf − inf in its bound updates gave NaN steps
-        np.clip(self._bu, -_DAQP_INF, _DAQP_INF, out=self._bu)
-        np.clip(self._bl, -_DAQP_INF, _DAQP_INF, out=self._bl)
+        # DAQP's infinity is a finite 1e30: inf − inf in its bound updates gave NaN steps.
+        # (the ufuncs, not np.clip: the same values, without its ~5 µs of Python per call)
+        np.minimum(self._bu, _DAQP_INF, out=self._bu)
+        np.maximum(self._bl, -_DAQP_INF, out=self._bl)
         if self._daqp_warm:  # the previous QP's active set is DAQP's start
             # H is not passed: the Gauss-Newton Hessian of a cost quadratic in w is constant
             # (2 JᵣᵀJᵣ + regularisation), and DAQP refactors what it is given (measured: an
