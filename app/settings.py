@@ -72,7 +72,7 @@ class Settings(BaseSettings):
         "a 503 with Retry-After [s].",
     )
     write_concurrency: int = Field(
-        4,
+        8,
         ge=1,
         le=1000,
         description="Writing requests (POST, PATCH, DELETE but /plan) a server process "

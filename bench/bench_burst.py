@@ -29,7 +29,8 @@ from tests.app.conftest import Server
 from tests.worlds import TINY_RUN
 
 CONFIGS = {
-    "defaults (write line 4, wait 10 s; pool 10 + 10, 10 s)": {},
+    "defaults (write line 8, wait 10 s; pool 10 + 10, 10 s)": {},
+    "a shorter line (write line 4, wait 10 s)": {"HIERCTL_WRITE_CONCURRENCY": "4"},
     "no line (concurrency 1000; pool 10 + 10, 10 s)": {"HIERCTL_WRITE_CONCURRENCY": "1000"},
 }
 
