@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -36,7 +37,13 @@ CHROMIUM_ARGS = [
 # the API behind it are tested on SQLite and PostgreSQL by test_store, test_api and the rest.
 SERVER_BACKENDS = ["sqlite"]
 PAUSED = 904  # a run of this seed pauses after day 1 until cancelled (app/execution/faults.py)
-SERVER_ENV = {"HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED}"}
+# the run launched from the form pauses after day 1 until the page has drawn that day: the
+# check that its chart grows day by day must not depend on how fast a day is computed
+LAUNCHED_SEED = 906
+GO = Path(tempfile.gettempdir()) / f"hierctl-dashboard-go-{os.getpid()}"
+SERVER_ENV = {
+    "HIERCTL_TEST_FAULT": f"pause@day=1@seed={PAUSED},pause@day=1@seed={LAUNCHED_SEED}@until={GO}"
+}
 SMALL = {**TINY_RUN, "days": 2}
 # P_E 0.2 learns bounds so tight that a vehicle fails within 4 days (same seed: same days)
 FAILING = {"preset": "small", "seed": 1, "days": 4, "p_e": 0.2}
@@ -153,9 +160,10 @@ def launched(browser, server: Server, tmp_path_factory) -> dict:
             document.getElementById('chart-served'), {attributes: true,
             attributeFilter: ['data-rendered']}); }"""
     )
+    GO.unlink(missing_ok=True)
     fill_form(
         pg,
-        seed="1",
+        seed=str(LAUNCHED_SEED),
         days=str(DAYS),
         customers="4",
         # focus edge (0, 1): driven on this world (the small preset's (0, 3) is not)
@@ -171,6 +179,8 @@ def launched(browser, server: Server, tmp_path_factory) -> dict:
         seen.add(status)
         if status not in ("queued", "running"):
             break
+        if f"run-{run_id}-days-1" in pg.evaluate("window.__served"):
+            GO.touch()  # day 1 drawn while the run waits: let it go on
         pg.wait_for_timeout(100)
     pg.wait_for_selector("#run-status:has-text('succeeded')", timeout=TIMEOUT_MS)
     assert pg.evaluate("window.__sameDocument") == 42  # updated in place, never reloaded
@@ -191,6 +201,7 @@ def launched(browser, server: Server, tmp_path_factory) -> dict:
         "served_keys": served_keys,
     }
     pg.close()
+    GO.unlink(missing_ok=True)
 
 
 @pytest.fixture(scope="module")
@@ -218,7 +229,7 @@ def test_launch_from_the_form_and_watch_it_finish(launched, server) -> None:
     with api(server) as c:
         run = c.get(f"/runs/{launched['id']}").json()
     assert run["status"] == "succeeded", run["error"]
-    assert run["preset"] == "small" and run["seed"] == 1
+    assert run["preset"] == "small" and run["seed"] == LAUNCHED_SEED
     assert run["config"]["world"]["n_customers"] == 4
     assert run["config"]["world"]["grid_size"] == 100.0
     assert launched["progress"] == f"{DAYS}/{DAYS}"
