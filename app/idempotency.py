@@ -18,6 +18,7 @@ from typing import Any
 
 from pydantic import BaseModel
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db.models import IdempotencyKeyRow
@@ -55,26 +56,59 @@ class Prior:
     status: int
 
 
-def prior(session: Session, endpoint: str, key: str, digest: str) -> Prior | None:
-    """The first request's outcome for ``key``, or None if the key is new; a 422 if the key
-    was used for another body."""
-    row = session.scalar(
-        select(IdempotencyKeyRow).where(
-            IdempotencyKeyRow.endpoint == endpoint, IdempotencyKeyRow.key == key
+@dataclass(frozen=True)
+class Keyed:
+    """A create request that came with a key: its endpoint, key and body's hash."""
+
+    endpoint: str
+    key: str
+    digest: str
+
+    def prior(self, session: Session) -> Prior | None:
+        """The first request's outcome for the key, or None if the key is new; a 422 if
+        the key was used for another body."""
+        row = session.scalar(
+            select(IdempotencyKeyRow).where(
+                IdempotencyKeyRow.endpoint == self.endpoint, IdempotencyKeyRow.key == self.key
+            )
         )
-    )
-    if row is None:
-        return None
-    if row.request_hash != digest:
-        raise InvalidInput(
-            f"this key was used for another {endpoint} request (another body); "
-            "use a new key for a new request",
-            HEADER,
+        if row is None:
+            return None
+        if row.request_hash != self.digest:
+            raise InvalidInput(
+                f"this key was used for another {self.endpoint} request (another body); "
+                "use a new key for a new request",
+                HEADER,
+            )
+        return Prior(row.run_id, row.study_id, row.status)
+
+    def remember(self, session: Session, **created: Any) -> None:
+        """Store the key in the session's transaction with what it created (``run_id=`` or
+        ``study_id=``) and the status answered (``status=``)."""
+        session.add(
+            IdempotencyKeyRow(
+                endpoint=self.endpoint, key=self.key, request_hash=self.digest, **created
+            )
         )
-    return Prior(row.run_id, row.study_id, row.status)
 
 
-def remember(session: Session, endpoint: str, key: str, digest: str, **created: Any) -> None:
-    """Store ``key`` in the session's transaction with what it created (``run_id=`` or
-    ``study_id=``) and the status answered (``status=``)."""
-    session.add(IdempotencyKeyRow(endpoint=endpoint, key=key, request_hash=digest, **created))
+def keyed(endpoint: str, header: str | None, body: BaseModel) -> Keyed | None:
+    """The request's key (checked, see :func:`checked_key`) with its body's hash; None
+    without a key."""
+    key = checked_key(header)
+    return None if key is None else Keyed(endpoint, key, request_hash(body))
+
+
+def commit(session: Session, keyed: Keyed | None) -> Prior | None:
+    """Commit the request's transaction; None once committed. If a request racing this one
+    committed the same key first (the unique index refused ours), roll back and return what
+    that one created: the caller answers as its retry."""
+    try:
+        session.commit()
+    except IntegrityError:
+        session.rollback()
+        done = keyed.prior(session) if keyed is not None else None
+        if done is None:
+            raise
+        return done
+    return None

@@ -80,16 +80,19 @@ class HistoryCollector(Collector):
             for day_id, wall_s in days:
                 self.days.observe(wall_s)
                 self._after_day = max(self._after_day, day_id)
+            # up to the newest event now: the arrivals and the rest between the state
+            # changes are not scanned again, and none committed meanwhile is skipped
+            newest = s.scalar(select(func.max(EventRow.id))) or self._after_event
             events = s.execute(
-                select(EventRow.id, EventRow.kind, EventRow.data).where(
-                    EventRow.id > self._after_event, EventRow.kind.in_(_TRANSITION_KINDS)
+                select(EventRow.kind, EventRow.data).where(
+                    EventRow.id > self._after_event,
+                    EventRow.id <= newest,
+                    EventRow.kind.in_(_TRANSITION_KINDS),
                 )
             ).all()
-            for event_id, kind, data in events:
+            for kind, data in events:
                 self.transitions.labels(_action(kind, data)).inc()
-                self._after_event = max(self._after_event, event_id)
-            # the events between the kinds above (arrivals, ...) need not be read again
-            self._after_event = max(self._after_event, s.scalar(select(func.max(EventRow.id))) or 0)
+            self._after_event = newest
             by_status = dict(
                 s.execute(select(RunRow.status, func.count()).group_by(RunRow.status)).all()
             )

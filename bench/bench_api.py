@@ -35,10 +35,15 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, run_workers: int, nice: int = 0) -> tuple[subprocess.Popen, str]:
+def start_server(
+    data_dir: Path, run_workers: int, nice: int = 0, settings: dict[str, str] | None = None
+) -> tuple[subprocess.Popen, str]:
+    """``hierctl serve`` on a free port, with ``HIERCTL_*`` ``settings`` (none of ours
+    inherited); (its process, its URL) once /healthz answers."""
     port = _port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")}
     env["HIERCTL_RUN_WORKER_NICE"] = str(nice)
+    env.update(settings or {})
     cmd = [
         sys.executable,
         "-m",

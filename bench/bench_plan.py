@@ -43,7 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench._report import machine_line, write_section  # noqa: E402
-from bench.bench_api import _port  # noqa: E402
+from bench.bench_api import start_server  # noqa: E402
 from tests.app.plan_bodies import plan_graph  # noqa: E402
 
 BASE = plan_graph(12)
@@ -70,23 +70,6 @@ SLOW: dict[str, dict[str, Any]] = {
         "settings": {"improvement_budget": 10**8},
     },
 }
-
-
-def start_server(data_dir: Path, env: dict[str, str]) -> tuple[subprocess.Popen[bytes], str]:
-    port = _port()
-    full = {k: v for k, v in os.environ.items() if not k.startswith("HIERCTL_")} | env
-    cmd = [sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--data-dir",
-           str(data_dir), "--run-workers", "1", "--log-level", "warning"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=full)
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(600):
-        try:
-            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start")
 
 
 def post(c: httpx.Client, body: dict[str, Any]) -> tuple[int, float, dict[str, Any]]:
@@ -160,7 +143,7 @@ def main() -> None:
     load: dict[str, float] = {}
     burners: list[subprocess.Popen[bytes]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        proc, url = start_server(Path(tmp), env)
+        proc, url = start_server(Path(tmp), 1, settings=env)
         try:
             with httpx.Client(base_url=f"{url}/api/v1", timeout=120) as c:
                 post(c, plan_graph(3))  # warm-up: the first planner process

@@ -6,7 +6,7 @@ import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Response
-from sqlalchemy.exc import IntegrityError, SQLAlchemyError
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from app import idempotency
@@ -53,20 +53,13 @@ def create_run(
 ) -> RunOut:
     """Store the run (queued) and hand it to a worker; poll ``Location`` for its progress.
     With ``Idempotency-Key``, a retry of the same request answers the same run."""
-    key = idempotency.checked_key(idempotency_key)
-    digest = idempotency.request_hash(body)
-    if key is not None and (done := idempotency.prior(db, _CREATE, key, digest)):
+    keyed = idempotency.keyed(_CREATE, idempotency_key, body)
+    if keyed is not None and (done := keyed.prior(db)):
         return _replayed(done, response, db)
     run = ops.create_run(db, body, settings)
-    if key is not None:
-        idempotency.remember(db, _CREATE, key, digest, run_id=run.id, status=202)
-    try:
-        db.commit()
-    except IntegrityError:
-        db.rollback()
-        # the same key committed by a request racing this one: answer as its retry
-        if key is None or not (done := idempotency.prior(db, _CREATE, key, digest)):
-            raise
+    if keyed is not None:
+        keyed.remember(db, run_id=run.id, status=202)
+    if done := idempotency.commit(db, keyed):  # a racing request with the key came first
         return _replayed(done, response, db)
     # the run is stored: from here nothing may turn the answer into an error (a 503 here
     # would tell the client that nothing was created), and nothing needs the database

@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Header, Query, Response
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app import idempotency
@@ -44,21 +43,14 @@ def create_study(
     """Store the study and its runs (queued: the supervisor starts them). The same spec
     again (``max_fail_rate`` aside) answers 200 with the stored study; resume it to go on.
     With ``Idempotency-Key``, a retry answers exactly as the first request (202 or 200)."""
-    key = idempotency.checked_key(idempotency_key)
-    digest = idempotency.request_hash(body)
-    if key is not None and (done := idempotency.prior(db, _CREATE, key, digest)):
+    keyed = idempotency.keyed(_CREATE, idempotency_key, body)
+    if keyed is not None and (done := keyed.prior(db)):
         return _replayed(done, response, db)
     study, new = ops.create_study(db, body, settings)
     status = 202 if new else 200
-    if key is not None:
-        idempotency.remember(db, _CREATE, key, digest, study_id=study.id, status=status)
-    try:
-        db.commit()
-    except IntegrityError:
-        db.rollback()
-        # the same key committed by a request racing this one: answer as its retry
-        if key is None or not (done := idempotency.prior(db, _CREATE, key, digest)):
-            raise
+    if keyed is not None:
+        keyed.remember(db, study_id=study.id, status=status)
+    if done := idempotency.commit(db, keyed):  # a racing request with the key came first
         return _replayed(done, response, db)
     response.headers["Location"] = f"/api/v1/studies/{study.id}"
     response.status_code = status
