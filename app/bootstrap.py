@@ -27,7 +27,6 @@ from app.execution import cluster
 from app.execution.batch import ctrl_c_for_us_only
 from app.execution.runner import WorkerConfig
 from app.execution.supervisor import Supervisor
-from app.logs import JsonLogsPlugin
 from app.settings import Settings
 
 log = logging.getLogger("hierctl.service")
@@ -98,14 +97,13 @@ def open_service(config: ServiceSettings, database: Database | None = None) -> I
                         settings.run_workers,
                         settings.run_worker_nice,
                         timeout=cluster.CONNECT_TIMEOUT,
+                        json_logs=settings.log_format == "json",
                     )
                 )
         except (OSError, ValueError) as e:
             if not scheduler:
                 raise
             raise cluster.SchedulerUnreachable(f"no Dask scheduler at {scheduler}: {e}") from None
-        if settings.log_format == "json":  # the run tasks' lines too, on every worker
-            client.register_plugin(JsonLogsPlugin(), name=JsonLogsPlugin.name)
         supervisor = Supervisor(
             client,
             db.factory,

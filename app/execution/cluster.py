@@ -17,6 +17,8 @@ from contextlib import contextmanager
 
 from distributed import Client, LocalCluster, WorkerPlugin
 
+from app.logs import JsonLogsPlugin
+
 
 class _Nice(WorkerPlugin):
     """Lower the worker process's CPU priority (the API's threads come first)."""
@@ -96,18 +98,25 @@ def embedded_cluster(workers: int, nice: int = 0) -> LocalCluster:
     return cluster
 
 
-def register_plugins(client: Client) -> None:
+def register_plugins(client: Client, json_logs: bool = False) -> None:
     """The service's plugins on every worker of ``client``'s scheduler, also those that join
     later (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in a worker's environment never
-    starts the profiler). The scheduler keeps them in memory only: after a restart it has
-    none, so the supervisor registers them again when it finds another scheduler."""
+    starts the profiler); ``json_logs``: the run tasks' log lines as JSON (app/logs.py). The
+    scheduler keeps them in memory only: after a restart it has none, so the supervisor
+    registers them again when it finds another scheduler."""
     client.register_plugin(_NoProfiler(), name="hierctl-no-profiler")
     client.register_plugin(_MallocThresholds(), name="hierctl-malloc-thresholds")
+    if json_logs:
+        client.register_plugin(JsonLogsPlugin(), name=JsonLogsPlugin.name)
 
 
 @contextmanager
 def connect(
-    scheduler: str | None, workers: int = 2, nice: int = 0, timeout: str | float = "30s"
+    scheduler: str | None,
+    workers: int = 2,
+    nice: int = 0,
+    timeout: str | float = "30s",
+    json_logs: bool = False,
 ) -> Iterator[Client]:
     """A client of ``scheduler``, or of an embedded cluster of ``workers`` processes (closed
     with the block). ``nice`` applies to the embedded workers only: an external cluster's
@@ -116,7 +125,7 @@ def connect(
     cluster = None if scheduler else embedded_cluster(workers, nice)
     client = Client(scheduler, timeout=timeout) if scheduler else Client(cluster)
     try:
-        register_plugins(client)
+        register_plugins(client, json_logs)
         yield client
     finally:
         client.close()

@@ -93,6 +93,7 @@ class Supervisor:
         self._own_client: Client | None = None
         self.day_timeout_s = settings.day_timeout_s
         self.auto_resumes = settings.auto_resumes
+        self.json_logs = settings.log_format == "json"  # a new scheduler gets the plugin too
         # a task submitted this long ago that the scheduler does not run is lost; at most
         # one look every so often (one call to the scheduler, one per worker concerned)
         self.lost_after_s = worker.lease_s
@@ -226,7 +227,7 @@ class Supervisor:
             return
         if self._scheduler_id is not None:
             log.warning("supervisor: a new Dask scheduler (%s); healing its runs", sid)
-            cluster.register_plugins(self.client)
+            cluster.register_plugins(self.client, self.json_logs)
         self._scheduler_id = sid
 
     def _heal_interrupted(self) -> None:
